@@ -1,0 +1,18 @@
+# `python -m pipelines.bench`: the run configuration plus the benchmark's own settings.
+defaults:
+  - config
+  - override logger: csv
+  - override hydra/job_logging: disabled
+  - override hydra/hydra_logging: disabled
+  - _self_
+
+bench:
+  iterations: 20              # iterations timed per round and side
+  rounds: 5                   # alternating rounds; medians are reported
+
+progress: false
+
+hydra:
+  output_subdir: null
+  run:
+    dir: .

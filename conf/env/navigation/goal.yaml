@@ -1,0 +1,6 @@
+# Type I: the goal changes; environment model g1 (reward).
+_target_: llirl.envs.NavigationEnv
+name: navigation/goal           # the name written to summary.json
+variant: goal
+horizon: 100                  # H: the time limit of an episode
+model: g1                     # the environment-model form LLIRL clusters with

@@ -1,0 +1,6 @@
+# Type II: the puddles change; environment model g2 (next state).
+_target_: llirl.envs.NavigationEnv
+name: navigation/puddle           # the name written to summary.json
+variant: puddle
+horizon: 100                  # H: the time limit of an episode
+model: g2                     # the environment-model form LLIRL clusters with

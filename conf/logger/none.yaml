@@ -1,0 +1,2 @@
+# No metric logging (summary.json and returns.npy are still written).
+_target_: null

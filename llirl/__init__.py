@@ -1,0 +1,3 @@
+"""llirl: lifelong incremental reinforcement learning on TorchRL."""
+
+__version__ = "0.1.0"

@@ -1,0 +1,188 @@
+"""``EpisodeCollector``: one batch = one batched rollout of ``m`` complete episodes.
+
+The lifelong protocol counts in iterations of exactly ``m`` episodes, not in frames, so the
+collector runs every row of the batched environment from a reset until it terminates or hits the
+time limit, and yields the usual torchrl layout: a ``[m, T]`` tensordict with ``("next", ...)``
+entries and a ``("collector", "mask")`` of the valid steps (``T`` <= the horizon; the rollout stops
+once every row is done). Rows that finished early are zero-padded and masked.
+
+On a :class:`~llirl.envs.BatchedTaskEnv` whose transforms act only at reset (``TaskSchedule``), the
+inner loop calls the policy's ``sample`` and the environment's ``advance`` on plain tensors and
+builds the tensordict once per rollout. This keeps torchrl's interfaces (a ``BaseCollector``, the
+standard keys) while skipping the per-step tensordict, spec and transform machinery, which is most
+of the cost of a rollout on environments this small. Any other environment is rolled out through
+its own ``rollout``.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from collections.abc import Iterator
+from typing import Any
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.collectors import BaseCollector
+from torchrl.envs import EnvBase, TransformedEnv
+
+from llirl.envs.batched import BatchedTaskEnv
+from llirl.transforms.task_schedule import TaskSchedule
+
+
+def _reset_only(env: EnvBase) -> BatchedTaskEnv | None:
+    """The base env when it is batched and every transform acts at reset only, else ``None``."""
+    if isinstance(env, BatchedTaskEnv):
+        return env
+    if isinstance(env, TransformedEnv) and isinstance(env.base_env, BatchedTaskEnv):
+        transforms = list(env.transform) if hasattr(env.transform, "__iter__") else [env.transform]
+        if all(isinstance(t, TaskSchedule) for t in transforms):
+            return env.base_env
+    return None
+
+
+class EpisodeCollector(BaseCollector):
+    """Yields batches of complete episodes, one row of the environment per episode.
+
+    Args:
+        env: a batched environment, ``batch_size=[m]``.
+        policy: a module reading ``"observation"`` and writing ``"action"``. When it has a
+            ``sample(observation) -> (action, log_prob)`` method, the fast path uses it.
+
+    Keyword Args:
+        total_batches: how many batches the iterator yields; ``None`` for no end.
+        max_steps: the rollout length cap. Defaults to the environment's ``horizon``.
+    """
+
+    def __init__(
+        self,
+        env: EnvBase,
+        policy: Any,
+        *,
+        total_batches: int | None = None,
+        max_steps: int | None = None,
+    ) -> None:
+        super().__init__()
+        if env.batch_size.numel() < 1 or len(env.batch_size) != 1:
+            raise ValueError(f"EpisodeCollector needs a 1-D batched env, got {env.batch_size}")
+        self.env = env
+        self.policy = policy
+        self._fast_env = _reset_only(env)
+        horizon = getattr(self._fast_env or env, "horizon", None)
+        self.max_steps = int(max_steps if max_steps is not None else horizon or 0)
+        if self.max_steps < 1:
+            raise ValueError("max_steps must be given for environments without a horizon")
+        self.total_batches = total_batches
+        self.num_rows = int(env.batch_size[0])
+        self.total_frames = (
+            -1 if total_batches is None else int(total_batches) * self.num_rows * self.max_steps
+        )
+        self.frames_per_batch = self.num_rows * self.max_steps
+        self.requested_frames_per_batch = self.frames_per_batch
+        self.init_random_frames = 0
+        self.frames = 0
+        self.batches = 0
+
+    # ------------------------------------------------------------------------------ rollouts
+    def _sample(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        sample = getattr(self.policy, "sample", None)
+        if sample is not None:
+            return sample(observation)
+        td = TensorDict({"observation": observation}, batch_size=observation.shape[:1])
+        td = self.policy(td)
+        return td.get("action"), td.get("action_log_prob", None)
+
+    @torch.no_grad()
+    def rollout(self) -> TensorDictBase:
+        """Runs one batch of episodes and returns it as a ``[m, T]`` tensordict."""
+        data = self._fast_rollout() if self._fast_env is not None else self._env_rollout()
+        valid = data.get(("collector", "mask"))
+        m = self.num_rows
+        data.set(
+            ("collector", "traj_ids"),
+            (torch.arange(m) + self.batches * m).unsqueeze(-1).expand(valid.shape).clone(),
+        )
+        self.frames += int(valid.sum())
+        self.batches += 1
+        return data
+
+    def _fast_rollout(self) -> TensorDictBase:
+        env = self._fast_env
+        assert env is not None
+        obs = self.env.reset().get("observation")
+        alive = torch.ones(self.num_rows, dtype=torch.bool, device=obs.device)
+        steps: list[tuple[torch.Tensor, ...]] = []
+        for _ in range(self.max_steps):
+            action, log_prob = self._sample(obs)
+            next_obs, reward, terminated, truncated = env.advance(action)
+            steps.append((obs, action, log_prob, next_obs, reward, terminated, truncated, alive))
+            obs = next_obs
+            alive = alive & ~(terminated | truncated)
+            if not bool(alive.any()):
+                break
+        cols = list(zip(*steps, strict=True))
+        mask = torch.stack(cols[7], 1)
+        terminated = torch.stack(cols[5], 1) & mask
+        truncated = torch.stack(cols[6], 1) & mask
+        if len(steps) == self.max_steps:
+            truncated[:, -1] |= mask[:, -1] & ~terminated[:, -1]
+        done = terminated | truncated
+        reward = torch.stack(cols[4], 1) * mask
+        out = {
+            "observation": torch.stack(cols[0], 1),
+            "action": torch.stack(cols[1], 1),
+            "next": {
+                "observation": torch.stack(cols[3], 1),
+                "reward": reward.unsqueeze(-1),
+                "done": done.unsqueeze(-1),
+                "terminated": terminated.unsqueeze(-1),
+                "truncated": truncated.unsqueeze(-1),
+            },
+            "collector": {"mask": mask},
+        }
+        if cols[2][0] is not None:
+            out["action_log_prob"] = torch.stack(cols[2], 1)
+        return TensorDict(out, batch_size=mask.shape, device=obs.device)
+
+    def _env_rollout(self) -> TensorDictBase:
+        data = self.env.rollout(
+            self.max_steps, self.policy, break_when_any_done=False, break_when_all_done=True
+        )
+        done = data.get(("next", "done")).squeeze(-1)
+        # A step is valid when no earlier step of its row was done.
+        mask = (done.cumsum(1) - done.long()) == 0
+        data.set(("collector", "mask"), mask)
+        data.set(("next", "reward"), data.get(("next", "reward")) * mask.unsqueeze(-1))
+        return data
+
+    # ------------------------------------------------------------------------- BaseCollector
+    def iterator(self) -> Iterator[TensorDictBase]:
+        while self.total_batches is None or self.batches < self.total_batches:
+            yield self.rollout()
+
+    def shutdown(
+        self, timeout: float | None = None, close_env: bool = True, raise_on_error: bool = True
+    ) -> None:
+        return None
+
+    def set_seed(self, seed: int, static_seed: bool = False) -> int:
+        return int(self.env.set_seed(seed, static_seed=static_seed) or seed)
+
+    def state_dict(self) -> OrderedDict:
+        return OrderedDict(frames=self.frames, batches=self.batches)
+
+    def load_state_dict(self, state_dict: OrderedDict) -> None:
+        self.frames = int(state_dict["frames"])
+        self.batches = int(state_dict["batches"])
+
+    def __repr__(self) -> str:
+        return (
+            f"{type(self).__name__}(rows={self.num_rows}, max_steps={self.max_steps}, "
+            f"fast={self._fast_env is not None}, batches={self.batches})"
+        )
+
+
+def episode_returns(batch: TensorDictBase) -> torch.Tensor:
+    """Undiscounted return of each episode (row) of a collected batch, ``[m]``."""
+    reward = batch.get(("next", "reward")).squeeze(-1)
+    mask = batch.get(("collector", "mask"))
+    return (reward * mask).sum(-1)

@@ -1,0 +1,118 @@
+"""Checks on a composed run configuration, done before any work starts.
+
+Hydra already refuses unknown group options (``env=``, ``method=``) and lists the valid ones; the
+checks here cover the values inside the groups. Each failure raises
+:class:`~llirl.errors.ConfigError` naming the setting as it is typed on the command line and the
+allowed range.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+
+from llirl.errors import ConfigError
+
+#: The paper's number of periods, used when neither ``schedule.num_periods`` nor a tasks file
+#: says otherwise.
+DEFAULT_NUM_PERIODS = 50
+
+_MISSING = object()
+
+
+def _get(cfg: DictConfig, key: str, default: Any = _MISSING) -> Any:
+    value = OmegaConf.select(cfg, key, default=_MISSING)
+    if value is _MISSING:
+        if default is _MISSING:
+            raise ConfigError(key, "missing from the configuration")
+        return default
+    return value
+
+
+def _number(cfg: DictConfig, key: str, *, integer: bool = False) -> float:
+    value = _get(cfg, key)
+    kind = "an integer" if integer else "a number"
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(key, f"must be {kind}, got {value!r}")
+    if integer and not isinstance(value, int):
+        raise ConfigError(key, f"must be {kind}, got {value!r}")
+    if not math.isfinite(float(value)):
+        raise ConfigError(key, f"must be finite, got {value!r}")
+    return value
+
+
+def check_range(
+    cfg: DictConfig,
+    key: str,
+    test: Callable[[float], bool],
+    allowed: str,
+    *,
+    integer: bool = False,
+    optional: bool = False,
+) -> None:
+    """Raises :class:`ConfigError` unless ``cfg[key]`` is a number for which ``test`` holds."""
+    if optional and _get(cfg, key, None) is None:
+        return
+    value = _number(cfg, key, integer=integer)
+    if not test(value):
+        raise ConfigError(key, f"must be {allowed}, got {value!r}")
+
+
+def validate_run_config(cfg: DictConfig) -> None:
+    """Checks every setting the lifelong loop reads; raises on the first bad one."""
+    check_range(cfg, "seed", lambda v: v >= 0, ">= 0", integer=True)
+    check_range(
+        cfg, "schedule.num_periods", lambda v: v >= 1, ">= 1 (or null)", integer=True, optional=True
+    )
+    check_range(cfg, "train.iterations", lambda v: v >= 1, ">= 1", integer=True)
+    check_range(cfg, "train.episodes", lambda v: v >= 1, ">= 1", integer=True)
+    check_range(cfg, "env.horizon", lambda v: v >= 1, ">= 1", integer=True)
+    check_range(cfg, "learner.gamma", lambda v: 0 < v <= 1, "in (0, 1]")
+    check_range(cfg, "learner.optimizer.lr", lambda v: v > 0, "> 0")
+    check_range(
+        cfg,
+        "learner.max_grad_norm",
+        lambda v: v > 0,
+        "> 0 (or null for no clipping)",
+        optional=True,
+    )
+    check_range(cfg, "policy.init_std", lambda v: v > 0, "> 0")
+    hidden = _get(cfg, "policy.hidden")
+    if not OmegaConf.is_list(hidden) or not all(
+        isinstance(h, int) and not isinstance(h, bool) and h >= 1 for h in hidden
+    ):
+        raise ConfigError("policy.hidden", f"must be a list of integers >= 1, got {hidden!r}")
+    check_range(
+        cfg,
+        "threads",
+        lambda v: v >= 1,
+        ">= 1 (or null for torch's default)",
+        integer=True,
+        optional=True,
+    )
+    tasks_file = _get(cfg, "schedule.tasks_file", None)
+    if tasks_file is not None and not isinstance(tasks_file, str):
+        raise ConfigError("schedule.tasks_file", f"must be a path or null, got {tasks_file!r}")
+
+
+def resolve_num_periods(cfg: DictConfig, file_rows: int | None) -> int:
+    """The number of periods ``T``: the setting, else the tasks file's rows, else 50.
+
+    Raises:
+        ConfigError: ``schedule.num_periods`` asks for more periods than the tasks file holds.
+    """
+    requested = _get(cfg, "schedule.num_periods", None)
+    if file_rows is None:
+        return int(requested) if requested is not None else DEFAULT_NUM_PERIODS
+    if requested is None:
+        return int(file_rows)
+    if int(requested) > file_rows:
+        raise ConfigError(
+            "schedule.num_periods",
+            f"asks for {requested} periods but schedule.tasks_file holds {file_rows} tasks; "
+            f"allowed: 1..{file_rows}",
+        )
+    return int(requested)

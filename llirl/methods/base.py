@@ -1,0 +1,61 @@
+"""The interface every lifelong method implements.
+
+The lifelong loop (:mod:`llirl.trainer.lifelong`) is the same for every method: the schedule sets
+the period's task, a collector gathers ``m`` episodes per iteration, the learner updates the one
+active policy. What differs between methods is what happens at the period boundaries, which
+policy the period starts from and what is kept when it ends, and any pre-training before the run.
+A method expresses that through the calls below; the :class:`~llirl.trainer.hooks.PeriodClock`
+makes them at the right moments.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from torchrl.trainers import TrainerHookBase
+
+if TYPE_CHECKING:
+    from llirl.trainer.lifelong import LifelongRun
+
+
+class LifelongMethod:
+    """Base class of the methods; every call has a do-nothing default.
+
+    A subclass overrides what it needs:
+
+    - :meth:`setup`: once, after the run is built and before training (pre-training goes here);
+      call ``super().setup(run)`` to keep :attr:`run`.
+    - :meth:`on_period_start`: the period's task is set; load the policy the period starts from
+      into ``run.actor`` (and reset or swap optimiser state).
+    - :meth:`on_period_end`: the period's training is over; keep what the method keeps.
+    - :meth:`hooks`: extra torchrl ``TrainerHookBase`` objects to register on the trainer.
+    - :meth:`summary`: the method's fields of ``summary.json``.
+    """
+
+    #: The name used in ``summary.json`` and in ``method=`` on the command line.
+    name: str = "base"
+
+    def __init__(self) -> None:
+        self._run: LifelongRun | None = None
+
+    @property
+    def run(self) -> LifelongRun:
+        if self._run is None:
+            raise RuntimeError(f"{type(self).__name__}.setup(run) has not been called")
+        return self._run
+
+    def setup(self, run: LifelongRun) -> None:
+        self._run = run
+
+    def on_period_start(self, period: int) -> None:
+        return None
+
+    def on_period_end(self, period: int) -> None:
+        return None
+
+    def hooks(self) -> list[TrainerHookBase]:
+        return []
+
+    def summary(self) -> dict[str, Any]:
+        """``num_clusters`` and ``assignments``; ``None`` for methods without clusters."""
+        return {"num_clusters": None, "assignments": None}

@@ -1,0 +1,103 @@
+"""REINFORCE without a critic, as the paper uses on the navigation tasks.
+
+The loss is ``-sum_{i,t} mask * log pi(a_it | s_it) * G_it / sum mask`` with the discounted
+reward-to-go ``G_it = sum_{k >= t} gamma^(k - t) r_ik``: the mean over valid steps, as in the
+authors' code (``weighted_mean`` over the episode mask). Steps after an episode ended are masked
+out, so early-terminating episodes neither add terms nor leak rewards.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.utils import NestedKey
+from torchrl.objectives import LossModule
+
+
+def discounted_reward_to_go(reward: torch.Tensor, gamma: float) -> torch.Tensor:
+    """Discounted reward-to-go along the last dimension of ``reward`` (``[..., T]``).
+
+    Computed as one product with the upper-triangular matrix of ``gamma^(k - t)``, which is
+    exact and faster than a reversed loop over time for horizons of a few hundred steps.
+    """
+    horizon = reward.shape[-1]
+    idx = torch.arange(horizon, device=reward.device, dtype=reward.dtype)
+    power = idx.unsqueeze(0) - idx.unsqueeze(1)  # [t, k] = k - t
+    discount = torch.where(power >= 0, gamma ** power.clamp(min=0), torch.zeros_like(power))
+    return reward @ discount.transpose(0, 1)
+
+
+class ReinforceLoss(LossModule):
+    """Vanilla policy gradient with discounted reward-to-go and no baseline.
+
+    Args:
+        actor: a policy with ``log_prob(observation, action)``, e.g.
+            :class:`~llirl.policies.GaussianMLPActor`.
+
+    Keyword Args:
+        gamma: the discount factor, in ``(0, 1]``. Defaults to ``0.99``.
+        normalize_returns: standardise the reward-to-go over the valid steps of the batch.
+            Defaults to ``False`` (the paper's vanilla form).
+
+    Examples:
+        >>> from llirl.policies import GaussianMLPActor
+        >>> loss = ReinforceLoss(GaussianMLPActor(2, 2), gamma=0.99)
+        >>> sorted(loss.tensor_keys.__dict__)
+        ['action', 'mask', 'observation', 'reward']
+    """
+
+    @dataclass
+    class _AcceptedKeys:
+        observation: NestedKey = "observation"
+        action: NestedKey = "action"
+        reward: NestedKey = ("next", "reward")
+        mask: NestedKey = ("collector", "mask")
+
+    default_keys = _AcceptedKeys
+
+    def __init__(
+        self, actor: torch.nn.Module, *, gamma: float = 0.99, normalize_returns: bool = False
+    ):
+        super().__init__()
+        if not 0.0 < float(gamma) <= 1.0:
+            raise ValueError(f"gamma must be in (0, 1], got {gamma}")
+        self.actor = actor
+        self.gamma = float(gamma)
+        self.normalize_returns = bool(normalize_returns)
+        self._set_in_keys()
+
+    def _set_in_keys(self) -> None:
+        keys = self.tensor_keys
+        self._in_keys = [keys.observation, keys.action, keys.reward, keys.mask]
+
+    def _forward_value_estimator_keys(self, **kwargs) -> None:
+        self._set_in_keys()
+
+    @property
+    def in_keys(self) -> list[NestedKey]:  # type: ignore[override]
+        return self._in_keys
+
+    @property
+    def out_keys(self) -> list[NestedKey]:  # type: ignore[override]
+        return ["loss_objective", "return_to_go"]
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        keys = self.tensor_keys
+        mask = tensordict.get(keys.mask).to(torch.float32)
+        reward = tensordict.get(keys.reward).squeeze(-1) * mask
+        returns = discounted_reward_to_go(reward, self.gamma)
+        valid = mask.sum().clamp(min=1.0)
+        if self.normalize_returns:
+            mean = (returns * mask).sum() / valid
+            std = (((returns - mean) * mask).pow(2).sum() / valid).sqrt()
+            returns = (returns - mean) / (std + 1e-8)
+        log_prob = self.actor.log_prob(
+            tensordict.get(keys.observation), tensordict.get(keys.action)
+        )
+        loss = -(log_prob * returns.detach() * mask).sum() / valid
+        return TensorDict(
+            {"loss_objective": loss, "return_to_go": ((returns * mask).sum() / valid).detach()},
+            batch_size=[],
+        )

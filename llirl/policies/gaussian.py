@@ -1,0 +1,172 @@
+"""The Gaussian MLP actor of the paper and the uniform exploration policy.
+
+Both are ``TensorDictModuleBase`` modules (``observation`` in, ``action`` out), so they run in any
+torchrl rollout or collector. They also offer :meth:`sample` on plain tensors, which samples and
+computes the log-probability in a handful of tensor operations; constructing a
+``torch.distributions`` object at every step costs about ten times the network itself at these
+sizes, and :class:`~llirl.collectors.EpisodeCollector` calls ``sample`` on its hot path.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torch import nn
+from torch.distributions import Independent, Normal
+
+_LOG_SQRT_2PI = 0.5 * math.log(2 * math.pi)
+
+
+def mlp(in_dim: int, out_dim: int, hidden: Sequence[int]) -> nn.Sequential:
+    """An MLP with ReLU between layers, Xavier-uniform weights and zero biases."""
+    sizes = [in_dim, *hidden, out_dim]
+    layers: list[nn.Module] = []
+    for i, (a, b) in enumerate(itertools.pairwise(sizes)):
+        linear = nn.Linear(a, b)
+        nn.init.xavier_uniform_(linear.weight)
+        nn.init.zeros_(linear.bias)
+        layers.append(linear)
+        if i < len(sizes) - 2:
+            layers.append(nn.ReLU())
+    return nn.Sequential(*layers)
+
+
+def diagonal_normal_log_prob(
+    value: torch.Tensor, loc: torch.Tensor, log_scale: torch.Tensor
+) -> torch.Tensor:
+    """Log-density of a diagonal Gaussian, summed over the last dimension."""
+    z = (value - loc) * torch.exp(-log_scale)
+    return (-0.5 * z.pow(2) - log_scale - _LOG_SQRT_2PI).sum(-1)
+
+
+class GaussianMLPActor(TensorDictModuleBase):
+    """A state-conditioned Gaussian policy: MLP mean, state-independent learned log-std.
+
+    Args:
+        obs_dim: observation size.
+        act_dim: action size.
+
+    Keyword Args:
+        hidden: hidden layer sizes. Defaults to ``(200, 200)``.
+        init_std: initial standard deviation. Defaults to ``1.0``.
+        generator: the generator actions are sampled from. Defaults to torch's global one.
+        observation_key, action_key, log_prob_key: tensordict keys. Default to
+            ``"observation"``, ``"action"``, ``"action_log_prob"``.
+    """
+
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        *,
+        hidden: Sequence[int] = (200, 200),
+        init_std: float = 1.0,
+        generator: torch.Generator | None = None,
+        observation_key: str = "observation",
+        action_key: str = "action",
+        log_prob_key: str = "action_log_prob",
+    ) -> None:
+        super().__init__()
+        if init_std <= 0:
+            raise ValueError(f"init_std must be > 0, got {init_std}")
+        self.in_keys = [observation_key]
+        self.out_keys = ["loc", "scale", action_key, log_prob_key]
+        self.observation_key, self.action_key, self.log_prob_key = (
+            observation_key,
+            action_key,
+            log_prob_key,
+        )
+        self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
+        self.mean_net = mlp(self.obs_dim, self.act_dim, hidden)
+        self.log_std = nn.Parameter(torch.full((self.act_dim,), math.log(init_std)))
+        self.generator = generator
+
+    def loc(self, observation: torch.Tensor) -> torch.Tensor:
+        return self.mean_net(observation)
+
+    def sample(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Draws actions for a batch of observations; returns ``(action, log_prob)``."""
+        loc = self.mean_net(observation)
+        noise = torch.randn(loc.shape, generator=self.generator, device=loc.device, dtype=loc.dtype)
+        action = loc + noise * self.log_std.exp()
+        log_prob = (-0.5 * noise.pow(2) - self.log_std - _LOG_SQRT_2PI).sum(-1)
+        return action, log_prob
+
+    def log_prob(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """Log-probability of ``action`` given ``observation``, differentiable in the parameters."""
+        return diagonal_normal_log_prob(action, self.mean_net(observation), self.log_std)
+
+    def get_dist(self, tensordict: TensorDictBase) -> Independent:
+        """The action distribution as a ``torch.distributions`` object (for torchrl losses)."""
+        loc = self.mean_net(tensordict.get(self.observation_key))
+        return Independent(Normal(loc, self.log_std.exp().expand_as(loc)), 1)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        observation = tensordict.get(self.observation_key)
+        loc = self.mean_net(observation)
+        scale = self.log_std.exp().expand_as(loc)
+        noise = torch.randn(loc.shape, generator=self.generator, device=loc.device, dtype=loc.dtype)
+        action = loc + noise * scale
+        log_prob = (-0.5 * noise.pow(2) - self.log_std - _LOG_SQRT_2PI).sum(-1)
+        tensordict.set("loc", loc)
+        tensordict.set("scale", scale)
+        tensordict.set(self.action_key, action)
+        tensordict.set(self.log_prob_key, log_prob)
+        return tensordict
+
+
+class UniformPolicy(TensorDictModuleBase):
+    """Actions uniform in a box, ignoring the observation: the exploration policy of LLIRL.
+
+    Args:
+        low: lower bound of every action coordinate.
+        high: upper bound.
+        act_dim: action size.
+
+    Keyword Args:
+        generator: the generator actions are drawn from. Defaults to torch's global one.
+    """
+
+    def __init__(
+        self,
+        low: float,
+        high: float,
+        act_dim: int,
+        *,
+        generator: torch.Generator | None = None,
+        observation_key: str = "observation",
+        action_key: str = "action",
+        log_prob_key: str = "action_log_prob",
+    ) -> None:
+        super().__init__()
+        if not high > low:
+            raise ValueError(f"need high > low, got low={low}, high={high}")
+        self.in_keys = [observation_key]
+        self.out_keys = [action_key, log_prob_key]
+        self.observation_key, self.action_key, self.log_prob_key = (
+            observation_key,
+            action_key,
+            log_prob_key,
+        )
+        self.low, self.high, self.act_dim = float(low), float(high), int(act_dim)
+        self.generator = generator
+
+    def sample(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        shape = (*observation.shape[:-1], self.act_dim)
+        u = torch.rand(shape, generator=self.generator, device=observation.device)
+        action = self.low + (self.high - self.low) * u
+        log_prob = torch.full(
+            shape[:-1], -self.act_dim * math.log(self.high - self.low), device=observation.device
+        )
+        return action, log_prob
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action, log_prob = self.sample(tensordict.get(self.observation_key))
+        tensordict.set(self.action_key, action)
+        tensordict.set(self.log_prob_key, log_prob)
+        return tensordict

@@ -1,0 +1,173 @@
+"""torchrl ``Trainer`` hooks that turn a stream of batches into a lifelong run.
+
+torchrl's :class:`~torchrl.trainers.Trainer` knows batches and optimisation steps, not periods.
+:class:`PeriodClock` adds the periods: it counts iterations, moves the :class:`TaskSchedule` to the
+next task when a period is over, and tells its listeners when a period starts and ends. Methods
+plug in as listeners (``on_period_start`` chooses the starting policy, ``on_period_end`` writes
+back), so the loop itself is the same for every method. :class:`IterationRecorder` turns each
+batch into the per-iteration return and loss, and writes them to a torchrl logger.
+
+All hooks here are :class:`~torchrl.trainers.TrainerHookBase` subclasses and register on any
+torchrl ``Trainer``, ours or one built by hand.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol, runtime_checkable
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.record.loggers import Logger
+from torchrl.trainers import Trainer, TrainerHookBase
+
+from llirl.collectors.episodes import episode_returns
+from llirl.trainer.state import LifelongState
+from llirl.transforms.task_schedule import TaskSchedule
+
+
+@runtime_checkable
+class PeriodListener(Protocol):
+    """Something that acts at period boundaries (a method, a results writer)."""
+
+    def on_period_start(self, period: int) -> None: ...
+
+    def on_period_end(self, period: int) -> None: ...
+
+
+class PeriodClock(TrainerHookBase):
+    """Splits the trainer's batches into periods of ``state.iterations`` iterations.
+
+    Registered at ``"setup"`` (start of the first unfinished period) and ``"post_steps"`` (after
+    each iteration's update). At a period boundary it calls ``on_period_end`` on every listener in
+    the order they were added, moves the schedule to the next task, then calls
+    ``on_period_start``; after the last period it asks the trainer to stop.
+
+    Args:
+        state: the run's state; the clock advances ``state.period`` and ``state.iteration``.
+        schedule: the task schedule to drive, or ``None`` when the environment is set by hand.
+    """
+
+    def __init__(self, state: LifelongState, schedule: TaskSchedule | None = None) -> None:
+        self.state = state
+        self.schedule = schedule
+        self.listeners: list[PeriodListener] = []
+        self._trainer: Trainer | None = None
+
+    @classmethod
+    def of(cls, trainer: Trainer) -> PeriodClock:
+        """The clock registered on ``trainer``."""
+        for module in getattr(trainer, "_modules", {}).values():
+            if isinstance(module, cls):
+                return module
+        raise LookupError("no PeriodClock is registered on this trainer: register one first")
+
+    def add_listener(self, listener: PeriodListener) -> None:
+        if not isinstance(listener, PeriodListener):
+            raise TypeError(f"{type(listener).__name__} has no on_period_start/on_period_end")
+        self.listeners.append(listener)
+
+    def register(self, trainer: Trainer, name: str = "period_clock") -> None:
+        self._trainer = trainer
+        trainer.register_module(name, self)
+        trainer.register_op("setup", self.begin)
+        trainer.register_op("post_steps", self.tick)
+
+    def begin(self) -> None:
+        """Starts the current period (the first one, or the one a resumed run stopped in)."""
+        self._start(self.state.period)
+
+    def tick(self) -> None:
+        """Counts one finished iteration; closes and opens periods at the boundaries."""
+        state = self.state
+        state.iteration += 1
+        if state.iteration < state.iterations:
+            return
+        period = state.period
+        for listener in self.listeners:
+            listener.on_period_end(period)
+        state.periods_done = period + 1
+        if period + 1 < state.num_periods:
+            state.period, state.iteration = period + 1, 0
+            self._start(state.period)
+        elif self._trainer is not None:
+            self._trainer.request_stop("all periods done")
+
+    def _start(self, period: int) -> None:
+        if self.schedule is not None:
+            self.schedule.set_period(period)
+        for listener in self.listeners:
+            listener.on_period_start(period)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        return None
+
+
+class IterationRecorder(TrainerHookBase):
+    """Records each iteration's mean return and loss into the state and a torchrl logger.
+
+    Registered at ``"pre_steps_log"`` (the batch, before the update: the return of the policy that
+    collected it), ``"post_optim_complete_log"`` (the loss) and ``"post_steps_log"`` (writes the
+    iteration's metrics, ``train/return`` and ``train/loss``, with the global iteration as step).
+
+    Args:
+        state: the run's state (``returns`` and ``env_steps`` are filled in).
+        logger: a torchrl logger, or ``None``.
+        on_record: called with the metrics dict of each iteration (e.g. a progress bar).
+    """
+
+    def __init__(
+        self,
+        state: LifelongState,
+        logger: Logger | None = None,
+        on_record: Any = None,
+    ) -> None:
+        self.state = state
+        self.logger = logger
+        self.on_record = on_record
+        self._pending: dict[str, float] = {}
+        self._step = 0
+
+    def register(self, trainer: Trainer, name: str = "iteration_recorder") -> None:
+        trainer.register_module(name, self)
+        trainer.register_op("pre_steps_log", self.record_batch)
+        trainer.register_op("post_optim_complete_log", self.record_loss)
+        trainer.register_op("post_steps_log", self.flush)
+
+    def record_batch(self, batch: TensorDictBase) -> None:
+        state = self.state
+        mean_return = float(episode_returns(batch).mean())
+        steps = int(batch.get(("collector", "mask")).sum())
+        state.returns[state.period, state.iteration] = mean_return
+        state.env_steps += steps
+        self._step = state.period * state.iterations + state.iteration
+        self._pending = {
+            "train/return": mean_return,
+            "train/episode_length": steps / batch.shape[0],
+            "lifelong/period": float(state.period),
+        }
+
+    def record_loss(self, optim_steps: int, average_losses: TensorDictBase | None) -> None:
+        if average_losses is None:
+            return
+        loss = sum(v for k, v in average_losses.items() if str(k).startswith("loss"))
+        if isinstance(loss, torch.Tensor):
+            self._pending["train/loss"] = float(loss.detach())
+        if "grad_norm" in average_losses:
+            self._pending["train/grad_norm"] = float(average_losses.get("grad_norm").detach())
+
+    def flush(self, batch: TensorDictBase) -> None:
+        metrics, self._pending = self._pending, {}
+        if self.logger is not None:
+            for key, value in metrics.items():
+                self.logger.log_scalar(key, value, step=self._step)
+        if self.on_record is not None:
+            self.on_record(metrics)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        return None

@@ -1,0 +1,263 @@
+"""The lifelong loop: builds a run from a configuration and trains it on torchrl's ``Trainer``.
+
+Data flow of one run: configuration -> batched environment wrapped in :class:`TaskSchedule` ->
+(each period) the method picks the starting policy -> :class:`EpisodeCollector` gathers ``m``
+complete episodes per iteration -> the learner's loss and optimiser step (the ``Trainer``'s own
+optimisation loop) -> the iteration's return is recorded -> at the period's end the method keeps
+what it keeps and the run files are rewritten. The periods come from
+:class:`~llirl.trainer.hooks.PeriodClock`, so every method runs through the same loop.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+from torchrl.envs import TransformedEnv
+from torchrl.record.loggers import Logger
+from torchrl.trainers import DefaultOptimizationStepper, Trainer
+
+from llirl.collectors.episodes import EpisodeCollector
+from llirl.config import resolve_num_periods, validate_run_config
+from llirl.envs.batched import BatchedTaskEnv
+from llirl.envs.tasks import load_tasks_file
+from llirl.errors import ConfigError
+from llirl.methods.base import LifelongMethod
+from llirl.policies.gaussian import GaussianMLPActor
+from llirl.seeding import make_generator, seed_everything
+from llirl.trainer.hooks import IterationRecorder, PeriodClock
+from llirl.trainer.results import return_metrics, write_returns, write_summary
+from llirl.trainer.state import LifelongState
+from llirl.transforms.task_schedule import TaskSchedule
+
+#: Keys of a config node that describe it and are not constructor arguments.
+_META_KEYS = ("name", "model")
+
+
+def instantiate_node(node: DictConfig, key: str, **kwargs: Any) -> Any:
+    """``hydra.utils.instantiate`` on a config group node, leaving out its descriptive keys."""
+    container = OmegaConf.to_container(node, resolve=True)
+    assert isinstance(container, dict)
+    if not container.get("_target_"):
+        raise ConfigError(key, "has no _target_ to build")
+    for meta in _META_KEYS:
+        container.pop(meta, None)
+    return instantiate(container, **kwargs)
+
+
+@dataclass
+class LifelongRun:
+    """Everything a lifelong run is made of, built by :func:`build_run`.
+
+    Methods receive this object in :meth:`LifelongMethod.setup` and reach the pieces they need
+    through it: the environment and its schedule, the active actor and its optimiser, the state,
+    and the run's random generators.
+    """
+
+    cfg: DictConfig
+    run_dir: Path
+    env: TransformedEnv
+    schedule: TaskSchedule
+    actor: GaussianMLPActor
+    loss: torch.nn.Module
+    optimizer: torch.optim.Optimizer
+    collector: EpisodeCollector
+    trainer: Trainer
+    state: LifelongState
+    method: LifelongMethod
+    logger: Logger | None
+    generators: dict[str, torch.Generator]
+    env_name: str
+    wall_time_s: float = 0.0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def base_env(self) -> BatchedTaskEnv:
+        base = self.env.base_env
+        assert isinstance(base, BatchedTaskEnv)
+        return base
+
+    # --------------------------------------------------------------------------- results
+    def summary(self, status: str, error: str | None = None) -> dict[str, Any]:
+        """The contents of ``summary.json`` for the run as it stands."""
+        summary: dict[str, Any] = {
+            "method": self.method.name,
+            "env": self.env_name,
+            "seed": int(self.cfg.seed),
+            "num_periods": self.state.num_periods,
+            "iterations": self.state.iterations,
+            "episodes": int(self.cfg.train.episodes),
+            **return_metrics(self.state.returns),
+            **self.method.summary(),
+            "tasks": self.schedule.tasks.tolist(),
+            "env_steps": int(self.state.env_steps),
+            "wall_time_s": round(self.wall_time_s, 3),
+            "periods_done": self.state.periods_done,
+            "status": status,
+        }
+        if error is not None:
+            summary["error"] = error
+        return summary
+
+    def write_files(self, status: str, error: str | None = None) -> dict[str, Any]:
+        summary = self.summary(status, error)
+        write_returns(self.run_dir, self.state.returns)
+        write_summary(self.run_dir, summary)
+        return summary
+
+    # -------------------------------------------------------------------------- training
+    def train(
+        self, on_iteration: Callable[[dict[str, float]], None] | None = None
+    ) -> dict[str, Any]:
+        """Runs every period and returns the final summary (also written to ``run_dir``).
+
+        Args:
+            on_iteration: called with each iteration's metrics (a progress bar, say).
+
+        Raises:
+            Whatever stops the run; ``summary.json`` then says ``"interrupted"`` or ``"failed"``.
+        """
+        recorder = self.trainer_module("iteration_recorder")
+        recorder.on_record = on_iteration
+        start = time.perf_counter()
+        clock = PeriodClock.of(self.trainer)
+
+        class _Writer:
+            def on_period_start(_, period: int) -> None:
+                return None
+
+            def on_period_end(_, period: int) -> None:
+                self.wall_time_s = time.perf_counter() - start
+                self.write_files("running")
+
+        clock.add_listener(_Writer())
+        self.write_files("running")
+        try:
+            self.trainer.train()
+        except KeyboardInterrupt:
+            self.wall_time_s = time.perf_counter() - start
+            self.write_files("interrupted")
+            raise
+        except BaseException as exc:
+            self.wall_time_s = time.perf_counter() - start
+            self.write_files("failed", error=f"{type(exc).__name__}: {exc}")
+            raise
+        self.wall_time_s = time.perf_counter() - start
+        status = "complete" if self.state.complete else "incomplete"
+        return self.write_files(status)
+
+    def trainer_module(self, name: str) -> Any:
+        return self.trainer._modules[name]
+
+
+def _resolve_tasks(
+    cfg: DictConfig, env: BatchedTaskEnv, generator: torch.Generator
+) -> torch.Tensor:
+    tasks_file = OmegaConf.select(cfg, "schedule.tasks_file", default=None)
+    if tasks_file:
+        tasks = load_tasks_file(tasks_file, env.task_dim)
+        return tasks[: resolve_num_periods(cfg, tasks.shape[0])]
+    num_periods = resolve_num_periods(cfg, None)
+    return env.task_sampler().sample(num_periods, generator)
+
+
+def build_logger(cfg: DictConfig, run_dir: Path) -> Logger | None:
+    node = OmegaConf.select(cfg, "logger", default=None)
+    if node is None or not node.get("_target_"):
+        return None
+    return instantiate_node(node, "logger", log_dir=str(run_dir))
+
+
+def build_run(cfg: DictConfig, run_dir: str | Path) -> LifelongRun:
+    """Builds every piece of a run from a composed configuration, checking it first.
+
+    Raises:
+        ConfigError: a setting is out of range, or a tasks file is missing or malformed. Nothing
+            has been written to ``run_dir`` then.
+    """
+    validate_run_config(cfg)
+    run_dir = Path(run_dir)
+    seed = int(cfg.seed)
+    if cfg.get("threads") is not None:
+        torch.set_num_threads(int(cfg.threads))
+    seed_everything(seed)
+    generators = {
+        name: make_generator(seed, name) for name in ("tasks", "policy", "explore", "randomize")
+    }
+
+    m = int(cfg.train.episodes)
+    env = instantiate_node(cfg.env, "env", batch_size=m)
+    if not isinstance(env, BatchedTaskEnv):
+        raise ConfigError("env", f"must build a BatchedTaskEnv, got {type(env).__name__}")
+    tasks = _resolve_tasks(cfg, env, generators["tasks"])
+    schedule = TaskSchedule(tasks, sampler=env.task_sampler(), generator=generators["randomize"])
+    tenv = TransformedEnv(env, schedule)
+
+    actor = GaussianMLPActor(
+        env.obs_dim,
+        env.act_dim,
+        hidden=tuple(cfg.policy.hidden),
+        init_std=float(cfg.policy.init_std),
+        generator=generators["policy"],
+    )
+    loss = instantiate_node(cfg.learner.loss, "learner.loss", actor=actor)
+    optimizer = instantiate_node(
+        cfg.learner.optimizer, "learner.optimizer", params=actor.parameters()
+    )
+    method = instantiate_node(cfg.method, "method")
+    if not isinstance(method, LifelongMethod):
+        raise ConfigError("method", f"must build a LifelongMethod, got {type(method).__name__}")
+
+    num_periods, iterations = int(tasks.shape[0]), int(cfg.train.iterations)
+    state = LifelongState(num_periods=num_periods, iterations=iterations)
+    collector = EpisodeCollector(tenv, actor, total_batches=num_periods * iterations)
+    max_grad_norm = cfg.learner.get("max_grad_norm")
+    trainer = Trainer(
+        collector=collector,
+        total_frames=collector.total_frames + 1,
+        frame_skip=1,
+        optim_steps_per_batch=1,
+        loss_module=loss,
+        optimizer=optimizer,
+        optimization_stepper=DefaultOptimizationStepper(),
+        logger=None,
+        clip_grad_norm=max_grad_norm is not None,
+        clip_norm=None if max_grad_norm is None else float(max_grad_norm),
+        progress_bar=False,
+        save_trainer_file=None,
+        log_interval=math.inf,  # type: ignore[arg-type]
+        auto_log_optim_steps=False,
+    )
+    logger = build_logger(cfg, run_dir)
+    clock = PeriodClock(state, schedule)
+    clock.register(trainer)
+    IterationRecorder(state, logger).register(trainer)
+
+    run = LifelongRun(
+        cfg=cfg,
+        run_dir=run_dir,
+        env=tenv,
+        schedule=schedule,
+        actor=actor,
+        loss=loss,
+        optimizer=optimizer,
+        collector=collector,
+        trainer=trainer,
+        state=state,
+        method=method,
+        logger=logger,
+        generators=generators,
+        env_name=str(cfg.env.name),
+    )
+    method.setup(run)
+    clock.add_listener(method)
+    for hook in method.hooks():
+        hook.register(trainer)
+    return run

@@ -1,0 +1,104 @@
+"""Speed of one policy iteration of the lifelong loop against a plain PyTorch loop.
+
+``python -m pipelines.bench [bench.iterations=N bench.rounds=R] [run overrides]``
+
+Both sides do the same work in the same process: ``m`` episodes of ``H`` steps of the navigation
+task with the 2 x 200 Gaussian MLP policy, then one REINFORCE update (SGD, gradient-norm clip).
+The project's side is a real run built by :func:`llirl.trainer.build_run` (collector, ``Trainer``,
+hooks, logger, run files); the reference is a bare loop over tensors with no tensordict and no
+torchrl. Rounds alternate between the two so that machine noise hits both alike; the medians of
+the per-iteration times and their ratio are printed.
+"""
+
+from __future__ import annotations
+
+import statistics
+import tempfile
+import time
+
+import hydra
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from llirl.envs.navigation import navigation_step
+from llirl.policies.gaussian import GaussianMLPActor
+from llirl.trainer import build_run
+
+
+def plain_iterations(cfg: DictConfig, n: int) -> float:
+    """Seconds per iteration of a bare-tensor rollout + REINFORCE update on navigation/goal."""
+    m, horizon, gamma = int(cfg.train.episodes), int(cfg.env.horizon), float(cfg.learner.gamma)
+    actor = GaussianMLPActor(2, 2, hidden=tuple(cfg.policy.hidden))
+    opt = torch.optim.SGD(actor.parameters(), lr=float(cfg.learner.optimizer.lr))
+    goal = torch.tensor([0.3, -0.2]).expand(m, 2)
+    start = time.perf_counter()
+    for _ in range(n):
+        pos = torch.zeros(m, 2)
+        alive = torch.ones(m, dtype=torch.bool)
+        obs, acts, rews, masks = [], [], [], []
+        with torch.no_grad():
+            for _ in range(horizon):
+                loc = actor.mean_net(pos)
+                action = loc + torch.randn_like(loc) * actor.log_std.exp()
+                new_pos, reward, terminated, _ = navigation_step(pos, action, goal, None)
+                obs.append(pos)
+                acts.append(action)
+                rews.append(reward)
+                masks.append(alive)
+                alive = alive & ~terminated
+                pos = new_pos
+                if not bool(alive.any()):
+                    break
+        o, a = torch.stack(obs, 1), torch.stack(acts, 1)
+        mask = torch.stack(masks, 1).float()
+        r = torch.stack(rews, 1) * mask
+        ret = torch.zeros_like(r)
+        running = torch.zeros(m)
+        for t in range(r.shape[1] - 1, -1, -1):
+            running = r[:, t] + gamma * running
+            ret[:, t] = running
+        loss = -(actor.log_prob(o, a) * ret * mask).sum() / mask.sum()
+        opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(actor.parameters(), 1.0)
+        opt.step()
+    return (time.perf_counter() - start) / n
+
+
+def project_iterations(cfg: DictConfig, n: int) -> float:
+    """Seconds per iteration of a one-period run of ``n`` iterations through the real loop."""
+    run_cfg = cfg.copy()
+    OmegaConf.set_struct(run_cfg, False)
+    run_cfg.schedule.num_periods = 1
+    run_cfg.schedule.tasks_file = None
+    run_cfg.train.iterations = n
+    with tempfile.TemporaryDirectory() as tmp:
+        run = build_run(run_cfg, tmp)
+        start = time.perf_counter()
+        run.train()
+        return (time.perf_counter() - start) / n
+
+
+@hydra.main(version_base="1.3", config_path="../conf", config_name="bench")
+def main(cfg: DictConfig) -> float:
+    if cfg.get("threads") is not None:
+        torch.set_num_threads(int(cfg.threads))
+    n, rounds = int(cfg.bench.iterations), int(cfg.bench.rounds)
+    project_iterations(cfg, 3)  # warm-up of both paths
+    plain_iterations(cfg, 3)
+    ours, plain = [], []
+    for _ in range(rounds):
+        ours.append(project_iterations(cfg, n))
+        plain.append(plain_iterations(cfg, n))
+    t_ours, t_plain = statistics.median(ours), statistics.median(plain)
+    ratio = t_ours / t_plain
+    print(
+        f"policy iteration (m={cfg.train.episodes}, H={cfg.env.horizon}, {cfg.env.name}, "
+        f"{rounds} rounds of {n}): project {1e3 * t_ours:.1f} ms, plain PyTorch "
+        f"{1e3 * t_plain:.1f} ms, ratio {ratio:.2f}"
+    )
+    return ratio
+
+
+if __name__ == "__main__":
+    main()
