@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
@@ -116,3 +117,33 @@ def resolve_num_periods(cfg: DictConfig, file_rows: int | None) -> int:
             f"allowed: 1..{file_rows}",
         )
     return int(requested)
+
+
+#: The config groups whose option names are checked before Hydra composes.
+CHOICE_GROUPS = ("env", "method", "learner", "logger")
+
+
+def group_options(conf_dir: str | Path, group: str) -> list[str]:
+    """The option names of a config group: YAML files below ``conf_dir/group``, without suffix."""
+    root = Path(conf_dir) / group
+    return sorted(p.relative_to(root).with_suffix("").as_posix() for p in root.rglob("*.yaml"))
+
+
+def check_group_choices(overrides: list[str], conf_dir: str | Path) -> None:
+    """Refuses ``group=option`` overrides that name no option, listing the valid ones.
+
+    Hydra reports an unknown option of a nested group (``env=navigation/maze``) without the list
+    of options, so the entry points check the names first. Sweep values (``method=ca,llirl``)
+    are checked one by one; sweep functions such as ``choice(...)`` are left to Hydra.
+
+    Raises:
+        ConfigError: an option does not exist.
+    """
+    for item in overrides:
+        key, sep, value = item.lstrip("+~").partition("=")
+        if not sep or key not in CHOICE_GROUPS or "(" in value:
+            continue
+        valid = group_options(conf_dir, key)
+        for option in filter(None, value.split(",")):
+            if option not in valid:
+                raise ConfigError(key, f"unknown option {option!r}; valid: {', '.join(valid)}")

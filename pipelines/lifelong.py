@@ -16,6 +16,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 from tqdm.auto import tqdm
 
+from llirl.config import check_group_choices
 from llirl.errors import ConfigError
 from llirl.trainer import build_run
 
@@ -60,5 +61,18 @@ def main(cfg: DictConfig) -> float | None:
     return summary["mean_return"]
 
 
-if __name__ == "__main__":
+CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
+
+
+def cli() -> None:
+    """Checks the group names on the command line, then hands over to Hydra."""
+    try:
+        check_group_choices(sys.argv[1:], CONF_DIR)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(2)
     main()
+
+
+if __name__ == "__main__":
+    cli()

@@ -1,0 +1,32 @@
+"""Shared fixtures: configurations composed from the real ``conf/`` with tiny overrides."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from omegaconf import DictConfig
+
+ROOT = Path(__file__).resolve().parents[1]
+CONF = ROOT / "conf"
+
+#: Overrides that shrink a run to seconds while keeping every piece.
+TINY = ["schedule.num_periods=2", "train.iterations=3", "train.episodes=4", "logger=none"]
+
+
+def compose_config(*overrides: str, config_name: str = "config") -> DictConfig:
+    """The configuration ``python -m pipelines.lifelong <overrides>`` would run."""
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        return compose(config_name=config_name, overrides=list(overrides))
+
+
+@pytest.fixture
+def tiny_cfg() -> DictConfig:
+    return compose_config(*TINY)
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    torch.set_num_threads(1)

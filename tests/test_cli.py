@@ -1,0 +1,58 @@
+"""The command line, run as a user runs it (subprocesses)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+
+from tests.conftest import ROOT, TINY
+
+
+def lifelong(*args: str, timeout: int = 120) -> subprocess.CompletedProcess:
+    env = {**os.environ, "HYDRA_FULL_ERROR": "0"}
+    return subprocess.run(
+        [sys.executable, "-m", "pipelines.lifelong", *args],
+        cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout,
+    )  # fmt: skip
+
+
+def test_command_writes_the_contract_files(tmp_path):
+    tiny = [o for o in TINY if not o.startswith("logger")]
+    proc = lifelong(*tiny, f"hydra.run.dir={tmp_path}")
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["status"] == "complete" and summary["num_periods"] == 2
+    assert np.load(tmp_path / "returns.npy").shape == (2, 3)
+    assert (tmp_path / "config.yaml").is_file()
+    scalars = tmp_path / "logs" / "scalars"
+    for name in ("train/return.csv", "train/loss.csv"):
+        lines = (scalars / name).read_text().strip().splitlines()
+        assert len(lines) == 6, name  # one row per iteration
+    assert "mean return" in proc.stdout
+
+
+def test_unknown_names_list_the_valid_ones(tmp_path):
+    proc = lifelong("method=nope", f"hydra.run.dir={tmp_path}")
+    assert proc.returncode != 0 and "ca" in proc.stderr and "nope" in proc.stderr
+    proc = lifelong("env=navigation/maze", f"hydra.run.dir={tmp_path}")
+    assert proc.returncode != 0 and "navigation/goal" in proc.stderr
+    assert not (tmp_path / "summary.json").exists()
+
+
+def test_bad_value_exits_nonzero_naming_the_setting(tmp_path):
+    proc = lifelong(*TINY, "train.episodes=0", f"hydra.run.dir={tmp_path}")
+    assert proc.returncode == 2
+    assert "train.episodes" in proc.stderr and ">= 1" in proc.stderr
+    assert not (tmp_path / "summary.json").exists()
+
+
+def test_multirun_over_seeds(tmp_path):
+    proc = lifelong("-m", *TINY, "seed=0,1", f"hydra.sweep.dir={tmp_path}", "progress=false")
+    assert proc.returncode == 0, proc.stderr
+    summaries = [json.loads((tmp_path / str(i) / "summary.json").read_text()) for i in (0, 1)]
+    assert [s["seed"] for s in summaries] == [0, 1]
+    assert all(s["status"] == "complete" for s in summaries)
