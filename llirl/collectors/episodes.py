@@ -110,7 +110,7 @@ class EpisodeCollector(BaseCollector):
         assert env is not None
         obs = self.env.reset().get("observation")
         alive = torch.ones(self.num_rows, dtype=torch.bool, device=obs.device)
-        steps: list[tuple[torch.Tensor, ...]] = []
+        steps: list[tuple[Any, ...]] = []
         for _ in range(self.max_steps):
             action, log_prob = self._sample(obs)
             next_obs, reward, terminated, truncated = env.advance(action)

@@ -9,6 +9,7 @@ out, so early-terminating episodes neither add terms nor leak rewards.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -56,6 +57,7 @@ class ReinforceLoss(LossModule):
         mask: NestedKey = ("collector", "mask")
 
     default_keys = _AcceptedKeys
+    actor: Any
 
     def __init__(
         self, actor: torch.nn.Module, *, gamma: float = 0.99, normalize_returns: bool = False
@@ -76,11 +78,11 @@ class ReinforceLoss(LossModule):
         self._set_in_keys()
 
     @property
-    def in_keys(self) -> list[NestedKey]:  # type: ignore[override]
+    def in_keys(self) -> list[NestedKey]:
         return self._in_keys
 
     @property
-    def out_keys(self) -> list[NestedKey]:  # type: ignore[override]
+    def out_keys(self) -> list[NestedKey]:
         return ["loss_objective", "return_to_go"]
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:

@@ -232,7 +232,7 @@ def build_run(cfg: DictConfig, run_dir: str | Path) -> LifelongRun:
         clip_norm=None if max_grad_norm is None else float(max_grad_norm),
         progress_bar=False,
         save_trainer_file=None,
-        log_interval=math.inf,  # type: ignore[arg-type]
+        log_interval=math.inf,
         auto_log_optim_steps=False,
     )
     logger = build_logger(cfg, run_dir)

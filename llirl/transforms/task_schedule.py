@@ -144,7 +144,7 @@ class TaskSchedule(Transform):
         if self.period is not None and not self.randomize and self.parent is not None:
             self.env.set_task(self.tasks[self.period])
 
-    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):  # type: ignore[override]
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
         # The task sequence may differ in length from the one this schedule was built with.
         key = prefix + "tasks"
         if key in state_dict:
