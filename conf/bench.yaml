@@ -2,6 +2,7 @@
 defaults:
   - config
   - override logger: csv
+  - override method: ca       # the policy iteration is timed on the plain loop
   - override hydra/job_logging: disabled
   - override hydra/hydra_logging: disabled
   - _self_
@@ -9,6 +10,7 @@ defaults:
 bench:
   iterations: 20              # iterations timed per round and side
   rounds: 5                   # alternating rounds; medians are reported
+  inference_periods: 20       # periods of the LLIRL inference timing (0: skip it)
 
 progress: false
 

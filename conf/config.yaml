@@ -1,7 +1,7 @@
 # One lifelong run: `python -m pipelines.lifelong [overrides]`. Every key can be overridden.
 defaults:
   - env: navigation/goal      # the dynamic environment (navigation/goal|puddle|both)
-  - method: ca                # how policies are chosen and kept across periods
+  - method: llirl             # how policies are chosen and kept across periods (llirl|ca|...)
   - learner: reinforce        # the policy-gradient learner inside each period
   - logger: csv               # where per-iteration metrics go (csv|none)
   - _self_

@@ -94,9 +94,62 @@ def validate_run_config(cfg: DictConfig) -> None:
         integer=True,
         optional=True,
     )
+    _validate_method(cfg)
     tasks_file = _get(cfg, "schedule.tasks_file", None)
     if tasks_file is not None and not isinstance(tasks_file, str):
         raise ConfigError("schedule.tasks_file", f"must be a path or null, got {tasks_file!r}")
+
+
+def _check_choice(cfg: DictConfig, key: str, allowed: tuple[Any, ...]) -> None:
+    value = _get(cfg, key)
+    if value not in allowed:
+        names = ", ".join("null" if a is None else str(a) for a in allowed)
+        raise ConfigError(key, f"must be one of {names}; got {value!r}")
+
+
+#: Range checks of the method settings, applied to the keys a method's config has.
+_METHOD_RANGES: dict[str, tuple[Callable[[float], bool], str, bool]] = {
+    "zeta": (lambda v: v >= 0, ">= 0 (inf for a new cluster every period)", False),
+    "window": (lambda v: v >= 1, ">= 1", True),
+    "sigma": (lambda v: v > 0, "> 0", False),
+    "temperature": (lambda v: v > 0, "> 0", False),
+    "model_lr": (lambda v: v > 0, "> 0", False),
+    "model_batch_size": (lambda v: v >= 1, ">= 1", True),
+    "model_epochs": (lambda v: v >= 1, ">= 1", True),
+    "em_steps": (lambda v: v >= 1, ">= 1", True),
+    "em_tol": (lambda v: v >= 0, ">= 0", False),
+    "candidate_fit_epochs": (lambda v: v >= 0, ">= 0", True),
+    "holdout": (lambda v: 0 <= v < 1, "in [0, 1)", False),
+    "explore_episodes": (lambda v: v >= 1, ">= 1", True),
+}
+_METHOD_CHOICES: dict[str, tuple[Any, ...]] = {
+    "likelihood": ("sum", "mean"),
+    "candidate_init": ("random", "copy_best"),
+    "model_optimizer": ("adam", "sgd"),
+    "new_policy_init": ("from_best", "from_last", "random"),
+    "model": (None, "g1", "g2", "g3"),
+}
+
+
+def _validate_method(cfg: DictConfig) -> None:
+    method = _get(cfg, "method")
+    for name, (test, allowed_range, integer) in _METHOD_RANGES.items():
+        if name in method:
+            key = f"method.{name}"
+            if name == "zeta" and _get(cfg, key) == math.inf:
+                continue
+            check_range(cfg, key, test, allowed_range, integer=integer)
+    for name, choices in _METHOD_CHOICES.items():
+        if name in method:
+            _check_choice(cfg, f"method.{name}", choices)
+    if "model_hidden" in method:
+        hidden = _get(cfg, "method.model_hidden")
+        if not OmegaConf.is_list(hidden) or not all(
+            isinstance(h, int) and not isinstance(h, bool) and h >= 1 for h in hidden
+        ):
+            raise ConfigError(
+                "method.model_hidden", f"must be a list of integers >= 1, got {hidden!r}"
+            )
 
 
 def resolve_num_periods(cfg: DictConfig, file_rows: int | None) -> int:

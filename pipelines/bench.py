@@ -7,14 +7,18 @@ task with the 2 x 200 Gaussian MLP policy, then one REINFORCE update (SGD, gradi
 The project's side is a real run built by :func:`llirl.trainer.build_run` (collector, ``Trainer``,
 hooks, logger, run files); the reference is a bare loop over tensors with no tensordict and no
 torchrl. Rounds alternate between the two so that machine noise hits both alike; the medians of
-the per-iteration times and their ratio are printed.
+the per-iteration times and their ratio are printed. Then the cost of LLIRL's period-start
+inference (exploration and EM) is timed over a run of ``bench.inference_periods`` periods and
+expressed in policy iterations.
 """
 
 from __future__ import annotations
 
+import json
 import statistics
 import tempfile
 import time
+from pathlib import Path
 
 import hydra
 import torch
@@ -79,6 +83,20 @@ def project_iterations(cfg: DictConfig, n: int) -> float:
         return (time.perf_counter() - start) / n
 
 
+def llirl_inference(cfg: DictConfig, periods: int) -> list[float]:
+    """Seconds of LLIRL's period-start inference (exploration + EM) over ``periods`` periods."""
+    run_cfg = cfg.copy()
+    OmegaConf.set_struct(run_cfg, False)
+    run_cfg.method = OmegaConf.load(Path(__file__).resolve().parents[1] / "conf/method/llirl.yaml")
+    run_cfg.schedule.num_periods = periods
+    run_cfg.schedule.tasks_file = None
+    run_cfg.train.iterations = 1
+    with tempfile.TemporaryDirectory() as tmp:
+        build_run(run_cfg, tmp).train()
+        lines = (Path(tmp) / "clusters.jsonl").read_text().splitlines()
+        return [json.loads(line)["inference_s"] for line in lines]
+
+
 @hydra.main(version_base="1.3", config_path="../conf", config_name="bench")
 def main(cfg: DictConfig) -> float:
     if cfg.get("threads") is not None:
@@ -97,6 +115,15 @@ def main(cfg: DictConfig) -> float:
         f"{rounds} rounds of {n}): project {1e3 * t_ours:.1f} ms, plain PyTorch "
         f"{1e3 * t_plain:.1f} ms, ratio {ratio:.2f}"
     )
+    periods = int(cfg.bench.inference_periods)
+    if periods:
+        times = llirl_inference(cfg, periods)
+        med, worst = statistics.median(times), max(times)
+        print(
+            f"LLIRL period-start inference over {periods} periods: median {1e3 * med:.0f} ms "
+            f"({med / t_ours:.1f} policy iterations), max {1e3 * worst:.0f} ms "
+            f"({worst / t_ours:.1f} policy iterations)"
+        )
     return ratio
 
 

@@ -24,7 +24,7 @@ def run_tiny(tmp_path, *overrides: str):
 
 
 def test_contract_files_and_statistics(tmp_path):
-    run, summary = run_tiny(tmp_path)
+    run, summary = run_tiny(tmp_path, "method=ca")
     on_disk = json.loads((tmp_path / "summary.json").read_text())
     assert on_disk == summary
     assert set(on_disk) >= SUMMARY_KEYS
@@ -44,11 +44,14 @@ def test_contract_files_and_statistics(tmp_path):
 
 
 def test_same_seed_same_returns(tmp_path):
-    _, a = run_tiny(tmp_path / "a", "seed=3")
-    _, b = run_tiny(tmp_path / "b", "seed=3")
-    _, c = run_tiny(tmp_path / "c", "seed=4")
+    small = "method.model_hidden=[32,32]"
+    _, a = run_tiny(tmp_path / "a", "seed=3", small)
+    _, b = run_tiny(tmp_path / "b", "seed=3", small)
+    _, c = run_tiny(tmp_path / "c", "seed=4", small)
     ra, rb, rc = (np.load(tmp_path / d / "returns.npy") for d in "abc")
     assert np.array_equal(ra, rb) and a["tasks"] == b["tasks"]
+    assert a["assignments"] == b["assignments"]
+    assert (tmp_path / "a/clusters.jsonl").read_text().count("\n") == 2
     assert not np.array_equal(ra, rc) and a["tasks"] != c["tasks"]
 
 
@@ -99,6 +102,18 @@ BAD = [
     ("schedule.tasks_file={tmp}/nan.npy", "schedule.tasks_file"),
     ("schedule.tasks_file={tmp}/ok.npy,schedule.num_periods=5",
      "schedule.num_periods"),
+    ("method=llirl,method.zeta=-1", "method.zeta"),
+    ("method=llirl,method.sigma=0", "method.sigma"),
+    ("method=llirl,method.likelihood=prod", "method.likelihood"),
+    ("method=llirl,method.temperature=0", "method.temperature"),
+    ("method=llirl,method.window=0", "method.window"),
+    ("method=llirl,method.model_lr=-1", "method.model_lr"),
+    ("method=llirl,method.em_steps=0", "method.em_steps"),
+    ("method=llirl,method.holdout=1.0", "method.holdout"),
+    ("method=llirl,method.explore_episodes=0", "method.explore_episodes"),
+    ("method=llirl,method.new_policy_init=best", "method.new_policy_init"),
+    ("method=llirl,method.model=g4", "method.model"),
+    ("method=llirl,method.model_hidden=[0]", "method.model_hidden"),
 ]  # fmt: skip
 
 

@@ -2,5 +2,15 @@
 
 from llirl.methods.base import LifelongMethod
 from llirl.methods.ca import ContinualAdaptation
+from llirl.methods.library import PolicyLibrary
+from llirl.methods.llirl import LLIRL
+from llirl.methods.llirl_hooks import ClusterInferenceHook, PolicyWriteBackHook
 
-__all__ = ["ContinualAdaptation", "LifelongMethod"]
+__all__ = [
+    "LLIRL",
+    "ClusterInferenceHook",
+    "ContinualAdaptation",
+    "LifelongMethod",
+    "PolicyLibrary",
+    "PolicyWriteBackHook",
+]

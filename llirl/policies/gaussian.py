@@ -22,13 +22,23 @@ from torch.distributions import Independent, Normal
 _LOG_SQRT_2PI = 0.5 * math.log(2 * math.pi)
 
 
-def mlp(in_dim: int, out_dim: int, hidden: Sequence[int]) -> nn.Sequential:
-    """An MLP with ReLU between layers, Xavier-uniform weights and zero biases."""
+def mlp(
+    in_dim: int,
+    out_dim: int,
+    hidden: Sequence[int],
+    *,
+    generator: torch.Generator | None = None,
+) -> nn.Sequential:
+    """An MLP with ReLU between layers, Xavier-uniform weights and zero biases.
+
+    Args:
+        generator: the generator of the initial weights; torch's global one when ``None``.
+    """
     sizes = [in_dim, *hidden, out_dim]
     layers: list[nn.Module] = []
     for i, (a, b) in enumerate(itertools.pairwise(sizes)):
         linear = nn.Linear(a, b)
-        nn.init.xavier_uniform_(linear.weight)
+        nn.init.xavier_uniform_(linear.weight, generator=generator)
         nn.init.zeros_(linear.bias)
         layers.append(linear)
         if i < len(sizes) - 2:
@@ -82,9 +92,19 @@ class GaussianMLPActor(TensorDictModuleBase):
             log_prob_key,
         )
         self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
+        self.init_std = float(init_std)
         self.mean_net = mlp(self.obs_dim, self.act_dim, hidden)
         self.log_std = nn.Parameter(torch.full((self.act_dim,), math.log(init_std)))
         self.generator = generator
+
+    @torch.no_grad()
+    def reset_parameters(self, generator: torch.Generator | None = None) -> None:
+        """Draws fresh initial weights (Xavier-uniform, zero biases, ``std = init_std``)."""
+        for layer in self.mean_net:
+            if isinstance(layer, nn.Linear):
+                nn.init.xavier_uniform_(layer.weight, generator=generator)
+                nn.init.zeros_(layer.bias)
+        self.log_std.fill_(math.log(self.init_std))
 
     def loc(self, observation: torch.Tensor) -> torch.Tensor:
         return self.mean_net(observation)

@@ -1,0 +1,23 @@
+# LLIRL: policies and environment models clustered online (CRP prior, EM), Algorithm 1.
+_target_: llirl.methods.LLIRL
+name: llirl
+zeta: 1.0                     # CRP concentration: larger opens new clusters more readily
+window: 4                     # h: consecutive (s, a) steps in one environment-model sample
+sigma: 0.25                   # constant std of the Gaussian predictive likelihood
+likelihood: sum               # sum: log of eq. 11's product over samples; mean: per-sample mean x temperature
+temperature: 1.0              # scale of the mean log-likelihood (likelihood=mean only)
+hard_counts: false            # CRP table sizes: false sums posteriors (eq. 14), true counts assignments
+model: null                   # environment model g1|g2|g3; null: the env config's (env.model)
+model_hidden: [200, 200]      # hidden sizes of every environment model
+model_lr: 0.001               # beta: M-step learning rate, scaled by each model's posterior
+model_optimizer: adam         # adam | sgd (sgd is eq. 18 literally)
+model_batch_size: 32          # minibatch size of the M-step
+model_epochs: 1               # passes over the period's samples per M-step
+em_steps: 5                   # at most this many EM iterations per period
+em_tol: 0.001                 # EM stops when no posterior entry moves more than this
+candidate_init: random        # the new-cluster candidate starts random | copy_best (best-fitting model)
+candidate_fit_epochs: 1       # passes fitting the candidate to part of the period's data (0: none)
+holdout: 0.5                  # fraction of exploration episodes the expansion test is judged on
+explore_episodes: 1           # uniform-policy batches of m episodes per period, for inference only
+new_policy_init: from_best    # a new cluster's policy: from_best | from_last | random
+keep_optimizer_state: true    # keep the learner's optimiser state per cluster

@@ -1,0 +1,7 @@
+# LLIRL with the tempered per-sample mean log-likelihood instead of eq. 11's sum.
+defaults:
+  - llirl
+  - _self_
+name: llirl_mean
+likelihood: mean
+temperature: 3.0

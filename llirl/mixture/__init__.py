@@ -1,0 +1,17 @@
+"""The infinite mixture of environment models: CRP prior, models, online EM."""
+
+from llirl.mixture.crp import CRPPrior
+from llirl.mixture.loss import MixtureMStepLoss
+from llirl.mixture.mixture import EnvModelMixture, InferenceResult
+from llirl.mixture.models import MODEL_KINDS, EnvModel, build_windows, output_dim
+
+__all__ = [
+    "MODEL_KINDS",
+    "CRPPrior",
+    "EnvModel",
+    "EnvModelMixture",
+    "InferenceResult",
+    "MixtureMStepLoss",
+    "build_windows",
+    "output_dim",
+]

@@ -1,0 +1,329 @@
+"""``EnvModelMixture``: the infinite mixture of environment models, updated online by EM.
+
+One call of :meth:`EnvModelMixture.infer` per period carries out lines 3-17 of the paper's
+Algorithm 1 on that period's data ``(X_t, Y_t)``: a candidate model for a new cluster, the
+predictive log-likelihood of every model (eq. 11), the posterior under the CRP prior (eq. 16,
+by log-sum-exp), expansion when the candidate's posterior is the largest, EM (E-step: the
+posterior with the updated models; M-step: a posterior-scaled gradient step on every model,
+eq. 18) until the posterior settles, and the identity ``l* = argmax`` of the updated likelihood.
+Only the current period's data is used, and it is not kept: the mixture is fully streaming.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from typing import Any, Literal
+
+import torch
+from tensordict import TensorDict
+from torch import nn
+
+from llirl.mixture.crp import CRPPrior
+from llirl.mixture.loss import MixtureMStepLoss
+from llirl.mixture.models import EnvModel
+
+LikelihoodMode = Literal["sum", "mean"]
+CandidateInit = Literal["random", "copy_best"]
+
+#: Models whose posterior is below this get no M-step: their step would be this small anyway.
+MIN_POSTERIOR = 1e-6
+
+
+@dataclass
+class InferenceResult:
+    """What one period's inference found (0-based cluster indices; lists for JSON)."""
+
+    log_prior: list[float]
+    log_likelihood: list[float]
+    initial_log_posterior: list[float]
+    initial_posterior: list[float]
+    expanded: bool
+    posterior: list[float]
+    updated_log_likelihood: list[float]
+    cluster: int
+    num_clusters: int
+    em_steps: int
+    num_samples: int
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def normalise_log(log_weights: torch.Tensor) -> torch.Tensor:
+    """``softmax`` in float64: the posterior from log-prior plus log-likelihood."""
+    w = log_weights.to(torch.float64)
+    return torch.exp(w - torch.logsumexp(w, dim=0))
+
+
+class EnvModelMixture(nn.Module):
+    """A growing library of environment models with a CRP prior.
+
+    Args:
+        in_dim: model input width, ``h * (obs_dim + act_dim)``.
+        out_dim: model output width.
+
+    Keyword Args:
+        zeta: CRP concentration, ``>= 0``. Defaults to ``1.0``.
+        sigma: the constant standard deviation of the Gaussian likelihood. Defaults to ``0.25``.
+        likelihood: ``"sum"``: the log of eq. 11's product over samples; ``"mean"``: the mean
+            per-sample log-likelihood times ``temperature``. Defaults to ``"sum"``.
+        temperature: the scale of the ``"mean"`` log-likelihood. Defaults to ``1.0``.
+        hard_counts: CRP counts of assignments instead of posterior sums. Defaults to ``False``.
+        model_lr: ``beta``, the M-step learning rate. Defaults to ``1e-3``.
+        model_optimizer: ``"adam"`` or ``"sgd"``. Defaults to ``"adam"``.
+        model_batch_size: minibatch size of the M-step. Defaults to ``32``.
+        model_epochs: passes over the period's data per M-step. Defaults to ``1``.
+        em_steps: the most EM iterations per period. Defaults to ``5``.
+        em_tol: EM stops when no posterior entry moves more than this. Defaults to ``1e-3``.
+        candidate_init: ``"random"`` (fresh weights) or ``"copy_best"`` (a copy of the existing
+            model that fits the period's data best). Defaults to ``"random"``.
+        hidden: hidden sizes of every model. Defaults to ``(200, 200)``.
+        generator: the generator of model weights and minibatch order.
+    """
+
+    loss_module: MixtureMStepLoss
+
+    def __init__(
+        self,
+        in_dim: int,
+        out_dim: int,
+        *,
+        zeta: float = 1.0,
+        sigma: float = 0.25,
+        likelihood: LikelihoodMode = "sum",
+        temperature: float = 1.0,
+        hard_counts: bool = False,
+        model_lr: float = 1e-3,
+        model_optimizer: Literal["adam", "sgd"] = "adam",
+        model_batch_size: int = 32,
+        model_epochs: int = 1,
+        em_steps: int = 5,
+        em_tol: float = 1e-3,
+        candidate_init: CandidateInit = "random",
+        candidate_fit_epochs: int = 1,
+        holdout: float = 0.5,
+        hidden: Sequence[int] = (200, 200),
+        generator: torch.Generator | None = None,
+    ) -> None:
+        super().__init__()
+        if likelihood not in ("sum", "mean"):
+            raise ValueError(f"likelihood must be 'sum' or 'mean', got {likelihood!r}")
+        if candidate_init not in ("random", "copy_best"):
+            raise ValueError(
+                f"candidate_init must be 'random' or 'copy_best', got {candidate_init!r}"
+            )
+        if not 0.0 <= holdout < 1.0:
+            raise ValueError(f"holdout must be in [0, 1), got {holdout}")
+        if model_optimizer not in ("adam", "sgd"):
+            raise ValueError(f"model_optimizer must be 'adam' or 'sgd', got {model_optimizer!r}")
+        for name, value in (("sigma", sigma), ("temperature", temperature), ("model_lr", model_lr)):
+            if not (value > 0 and math.isfinite(value)):
+                raise ValueError(f"{name} must be finite and > 0, got {value}")
+        self.in_dim, self.out_dim = int(in_dim), int(out_dim)
+        self.sigma = float(sigma)
+        self.likelihood_mode = likelihood
+        self.temperature = float(temperature)
+        self.model_lr = float(model_lr)
+        self.model_optimizer = model_optimizer
+        self.model_batch_size = int(model_batch_size)
+        self.model_epochs = int(model_epochs)
+        self.em_steps = int(em_steps)
+        self.em_tol = float(em_tol)
+        self.candidate_init = candidate_init
+        self.candidate_fit_epochs = int(candidate_fit_epochs)
+        self.holdout = float(holdout)
+        self.hidden = tuple(hidden)
+        self.generator = generator if generator is not None else torch.Generator().manual_seed(0)
+        self.prior = CRPPrior(zeta, hard_counts=hard_counts)
+        self.models = nn.ModuleList()
+        # Not registered as a child: it shares ``models``, whose weights belong to the mixture's
+        # own state dict.
+        object.__setattr__(self, "loss_module", MixtureMStepLoss(self.models, sigma=self.sigma))
+        self._optimizers: list[torch.optim.Optimizer] = []
+
+    # ------------------------------------------------------------------------------ models
+    @property
+    def num_clusters(self) -> int:
+        return len(self.models)
+
+    def make_model(self) -> EnvModel:
+        return EnvModel(self.in_dim, self.out_dim, hidden=self.hidden, generator=self.generator)
+
+    def candidate(self, x: torch.Tensor, y: torch.Tensor) -> EnvModel:
+        """The model of the potential new cluster ``L + 1`` for this period's data."""
+        if self.candidate_init == "copy_best" and self.num_clusters:
+            best = self.models[int(self.log_likelihood(x, y).argmax())]
+            assert isinstance(best, EnvModel)
+            return copy.deepcopy(best)
+        return self.make_model()
+
+    def _optimizer_for(self, model: nn.Module) -> torch.optim.Optimizer:
+        if self.model_optimizer == "adam":
+            return torch.optim.Adam(model.parameters(), lr=self.model_lr)
+        return torch.optim.SGD(model.parameters(), lr=self.model_lr)
+
+    def _add(self, model: EnvModel) -> None:
+        self.models.append(model)
+        self._optimizers.append(self._optimizer_for(model))
+
+    # -------------------------------------------------------------------------- inference
+    @torch.no_grad()
+    def log_likelihood(
+        self, x: torch.Tensor, y: torch.Tensor, models: Sequence[nn.Module] | None = None
+    ) -> torch.Tensor:
+        """Predictive log-likelihood of ``(X, Y)`` under each model, ``[L]`` (float64).
+
+        ``"sum"`` is eq. 11 in log space, ``sum_i log N(y_i; g(x_i), sigma^2 I)``; ``"mean"`` is
+        the mean over samples times ``temperature``.
+        """
+        models = list(self.models) if models is None else list(models)
+        if x.shape[0] == 0:
+            raise ValueError("no samples: the period's data holds no complete window")
+        per_sample = torch.stack([self.loss_module.sample_log_likelihood(m, x, y) for m in models])
+        per_sample = per_sample.to(torch.float64)
+        if self.likelihood_mode == "sum":
+            return per_sample.sum(-1)
+        return per_sample.mean(-1) * self.temperature
+
+    def posterior(self, log_likelihood: torch.Tensor, log_prior: torch.Tensor) -> torch.Tensor:
+        """The posterior over clusters (eq. 16), normalised by log-sum-exp."""
+        return normalise_log(log_likelihood.to(torch.float64) + log_prior.to(torch.float64))
+
+    def m_step(self, x: torch.Tensor, y: torch.Tensor, posterior: torch.Tensor) -> None:
+        """One M-step (eq. 18): every model descends its NLL with a step scaled by its posterior.
+
+        With SGD the loss of model ``l`` is weighted by ``P_l`` at learning rate ``beta``, which
+        is eq. 18. Adam is invariant to the scale of the loss, so there ``P_l`` scales the step
+        size instead (``lr = beta * P_l``), as in the authors' code. Models with a posterior
+        below ``1e-6`` are skipped.
+        """
+        self._descend(self.loss_module, self._optimizers, posterior, x, y, self.model_epochs)
+
+    def _descend(
+        self,
+        loss_module: MixtureMStepLoss,
+        optimizers: Sequence[torch.optim.Optimizer],
+        posterior: torch.Tensor,
+        x: torch.Tensor,
+        y: torch.Tensor,
+        epochs: int,
+    ) -> None:
+        scale_lr = self.model_optimizer == "adam"
+        active = [i for i, p in enumerate(posterior.tolist()) if p >= MIN_POSTERIOR]
+        weights = torch.zeros(len(optimizers))
+        for i in active:
+            p = float(posterior[i])
+            weights[i] = 1.0 if scale_lr else p
+            for group in optimizers[i].param_groups:
+                group["lr"] = self.model_lr * (p if scale_lr else 1.0)
+        n = x.shape[0]
+        bs = min(self.model_batch_size, n)
+        for _ in range(epochs):
+            order = torch.randperm(n, generator=self.generator)
+            for start in range(0, n, bs):
+                idx = order[start : start + bs]
+                batch = TensorDict({"x": x[idx], "y": y[idx], "weight": weights}, batch_size=[])
+                loss = loss_module(batch)["loss_nll"]
+                for i in active:
+                    optimizers[i].zero_grad()
+                loss.backward()
+                for i in active:
+                    optimizers[i].step()
+
+    def split(self, episodes: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor] | None:
+        """Boolean masks ``(fit, held_out)`` over samples: the last ``holdout`` of the episodes
+        are held out. ``None`` when there is no split (no fitting of the candidate, or fewer
+        than two episodes)."""
+        if episodes is None or self.candidate_fit_epochs == 0 or self.holdout == 0:
+            return None
+        ids = torch.unique(episodes)
+        n_out = round(self.holdout * len(ids))
+        if len(ids) < 2 or n_out < 1 or n_out >= len(ids):
+            return None
+        held_out = torch.isin(episodes, ids[len(ids) - n_out :])
+        return ~held_out, held_out
+
+    def infer(
+        self, x: torch.Tensor, y: torch.Tensor, episodes: torch.Tensor | None = None
+    ) -> InferenceResult:
+        """Algorithm 1, lines 3-17, for one period; updates the models and the CRP counts.
+
+        Args:
+            x: the period's inputs ``[N, in_dim]``.
+            y: the period's targets ``[N, out_dim]``.
+            episodes: the episode of each sample ``[N]``. With it (and ``candidate_fit_epochs``
+                > 0), the candidate is first fitted to the windows of the first episodes and the
+                expansion is decided on the held-out rest, so that the candidate stands for "a
+                new cluster that has seen data like this" rather than an untrained network, and
+                is judged on data it was not fitted to.
+
+        Returns:
+            The prior, likelihoods, posteriors, expansion and chosen cluster (0-based).
+        """
+        if x.shape[0] == 0:
+            raise ValueError("no samples: the period's data holds no complete window")
+        log_prior = self.prior.log_prior()
+        candidate = self.candidate(x, y)
+        masks = self.split(episodes)
+        x_eval, y_eval = (x, y) if masks is None else (x[masks[1]], y[masks[1]])
+        if masks is not None:
+            loss = MixtureMStepLoss(nn.ModuleList([candidate]), sigma=self.sigma)
+            opt = self._optimizer_for(candidate)
+            fit = masks[0]
+            self._descend(loss, [opt], torch.ones(1), x[fit], y[fit], self.candidate_fit_epochs)
+        log_lik = self.log_likelihood(x_eval, y_eval, [*self.models, candidate])
+        initial_log = torch.log_softmax(log_lik + log_prior, dim=0)
+        initial = initial_log.exp()
+        expanded = int(initial.argmax()) == self.num_clusters  # the candidate is the most probable
+        if expanded:
+            self._add(candidate)
+        keep = self.num_clusters
+        posterior = self.posterior(log_lik[:keep], log_prior[:keep])
+        steps = 0
+        updated = log_lik[:keep]
+        for steps in range(1, self.em_steps + 1):  # noqa: B007  (steps is reported)
+            self.m_step(x, y, posterior)
+            updated = self.log_likelihood(x, y)
+            new_posterior = self.posterior(updated, log_prior[:keep])
+            moved = float((new_posterior - posterior).abs().max())
+            posterior = new_posterior
+            if moved < self.em_tol:
+                break
+        cluster = int(updated.argmax())
+        self.prior.observe(posterior)
+        return InferenceResult(
+            log_prior=log_prior.tolist(),
+            log_likelihood=log_lik.tolist(),
+            initial_log_posterior=initial_log.tolist(),
+            initial_posterior=initial.tolist(),
+            expanded=expanded,
+            posterior=posterior.tolist(),
+            updated_log_likelihood=updated.tolist(),
+            cluster=cluster,
+            num_clusters=self.num_clusters,
+            em_steps=steps,
+            num_samples=int(x.shape[0]),
+        )
+
+    # ------------------------------------------------------------------------------ state
+    def get_extra_state(self) -> dict[str, Any]:
+        return {
+            "num_models": self.num_clusters,
+            "optimizers": [opt.state_dict() for opt in self._optimizers],
+            "generator": self.generator.get_state(),
+        }
+
+    def set_extra_state(self, state: dict[str, Any]) -> None:
+        for opt, opt_state in zip(self._optimizers, state["optimizers"], strict=True):
+            opt.load_state_dict(opt_state)
+        self.generator.set_state(state["generator"])
+
+    def load_state_dict(self, state_dict, strict: bool = True, assign: bool = False):
+        """Loads a state, first growing the library to the saved number of models."""
+        num = state_dict.get("_extra_state", {}).get("num_models", 0)
+        while self.num_clusters < num:
+            self._add(self.make_model())
+        return super().load_state_dict(state_dict, strict=strict, assign=assign)

@@ -1,0 +1,96 @@
+"""Environment models and the windowed data they are fitted on (paper, Section III-C).
+
+An environment model maps a window of ``h`` consecutive state-action pairs
+``x = [s_1, a_1, ..., s_h, a_h]`` to the matching rewards (``g1``), next states (``g2``) or both
+interleaved (``g3``: ``[r_1, s'_1, ..., r_h, s'_h]``). Windows are cut inside episodes only.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Literal
+
+import torch
+from tensordict import TensorDictBase
+from torch import nn
+
+from llirl.policies.gaussian import mlp
+
+ModelKind = Literal["g1", "g2", "g3"]
+MODEL_KINDS: tuple[str, ...] = ("g1", "g2", "g3")
+
+
+def output_dim(kind: str, obs_dim: int) -> int:
+    """Width of one step's target: 1 (reward), ``obs_dim`` (next state) or both."""
+    if kind not in MODEL_KINDS:
+        raise ValueError(f"unknown environment model {kind!r}; valid: {MODEL_KINDS}")
+    return {"g1": 1, "g2": obs_dim, "g3": 1 + obs_dim}[kind]
+
+
+def build_windows(
+    batch: TensorDictBase, kind: str, window: int
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Cuts a collected ``[m, T]`` batch into the model's inputs and targets.
+
+    Args:
+        batch: a collector batch with ``observation``, ``action``, ``("next", "reward")``,
+            ``("next", "observation")`` and ``("collector", "mask")``.
+        kind: ``"g1"``, ``"g2"`` or ``"g3"``.
+        window: ``h``, the number of consecutive steps in one sample.
+
+    Returns:
+        ``(X [N, h * (obs_dim + act_dim)], Y [N, h * output_dim], episode [N])``: one row per
+        window whose ``h`` steps all lie inside one episode, and the episode (row) it came from.
+    """
+    if window < 1:
+        raise ValueError(f"window must be >= 1, got {window}")
+    obs, act = batch.get("observation"), batch.get("action")
+    reward = batch.get(("next", "reward"))
+    next_obs = batch.get(("next", "observation"))
+    mask = batch.get(("collector", "mask"))
+    steps = obs.shape[1]
+    if steps < window:
+        return (
+            obs.new_zeros(0, window * (obs.shape[-1] + act.shape[-1])),
+            obs.new_zeros(0, window * output_dim(kind, obs.shape[-1])),
+            torch.zeros(0, dtype=torch.long),
+        )
+    target = {"g1": reward, "g2": next_obs, "g3": torch.cat([reward, next_obs], -1)}[kind]
+    pairs = torch.cat([obs, act], -1)
+
+    def cut(x: torch.Tensor) -> torch.Tensor:
+        # [m, T, d] -> [m, T - h + 1, h * d], steps in order inside each window
+        return x.unfold(1, window, 1).transpose(-1, -2).flatten(-2)
+
+    # A window is valid when its last step is (the mask is a prefix of each row).
+    valid = mask[:, window - 1 :]
+    rows = torch.arange(obs.shape[0], device=obs.device).unsqueeze(-1).expand(valid.shape)
+    return cut(pairs)[valid], cut(target)[valid], rows[valid]
+
+
+class EnvModel(nn.Module):
+    """An MLP environment model ``g(x)``; 2 x 200 ReLU by default, as in the paper.
+
+    Args:
+        in_dim: input width, ``h * (obs_dim + act_dim)``.
+        out_dim: output width, ``h * output_dim(kind)``.
+
+    Keyword Args:
+        hidden: hidden layer sizes. Defaults to ``(200, 200)``.
+        generator: the generator of the initial weights (Xavier-uniform, zero biases).
+    """
+
+    def __init__(
+        self,
+        in_dim: int,
+        out_dim: int,
+        *,
+        hidden: Sequence[int] = (200, 200),
+        generator: torch.Generator | None = None,
+    ) -> None:
+        super().__init__()
+        self.in_dim, self.out_dim, self.hidden = int(in_dim), int(out_dim), tuple(hidden)
+        self.net = mlp(self.in_dim, self.out_dim, self.hidden, generator=generator)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x)

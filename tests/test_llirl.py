@@ -1,0 +1,168 @@
+"""LLIRL end to end: degenerate concentrations, clustering, no look-ahead, hooks, outputs."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import torch
+from torchrl.envs import TransformedEnv
+from torchrl.trainers import DefaultOptimizationStepper, Trainer
+
+from llirl.collectors import EpisodeCollector
+from llirl.envs import NavigationEnv
+from llirl.methods import ClusterInferenceHook, PolicyLibrary, PolicyWriteBackHook
+from llirl.mixture import EnvModelMixture, build_windows
+from llirl.objectives import ReinforceLoss
+from llirl.policies import GaussianMLPActor, UniformPolicy
+from llirl.trainer import IterationRecorder, LifelongState, PeriodClock, build_run
+from llirl.transforms import TaskSchedule
+from tests.conftest import TINY, compose_config
+
+SMALL_MODELS = ["method.model_hidden=[32,32]"]
+
+
+def run(tmp_path, *overrides):
+    r = build_run(compose_config(*TINY, *overrides), tmp_path)
+    return r, r.train()
+
+
+def test_zero_concentration_is_ca(tmp_path):
+    _, ca = run(tmp_path / "ca", "method=ca", "seed=5")
+    _, ll = run(tmp_path / "ll", "method=llirl", "method.zeta=0", "seed=5", *SMALL_MODELS)
+    assert ll["num_clusters"] == 1 and ll["assignments"] == [1, 1]
+    assert np.array_equal(
+        np.load(tmp_path / "ca/returns.npy"), np.load(tmp_path / "ll/returns.npy")
+    )
+    # exploration steps count as environment steps
+    assert ll["env_steps"] > ca["env_steps"]
+
+
+def test_huge_concentration_opens_a_cluster_every_period(tmp_path):
+    r, s = run(
+        tmp_path, "method=llirl", "method.zeta=inf", "schedule.num_periods=4",
+        "train.iterations=1", *SMALL_MODELS,
+    )  # fmt: skip
+    assert s["num_clusters"] == 4
+    assert [rec["expanded"] for rec in r.method.records] == [True] * 4
+
+
+def test_outputs_and_records(tmp_path):
+    _, s = run(tmp_path, "method=llirl", *SMALL_MODELS)
+    assert s["status"] == "complete" and s["method"] == "llirl"
+    assert isinstance(s["num_clusters"], int) and len(s["assignments"]) == 2
+    records = [json.loads(line) for line in (tmp_path / "clusters.jsonl").read_text().splitlines()]
+    assert [r["period"] for r in records] == [1, 2]
+    for r in records:
+        assert {"log_prior", "log_likelihood", "posterior", "cluster", "num_clusters"} <= set(r)
+        assert abs(sum(r["posterior"]) - 1) < 1e-9
+        assert len(r["log_likelihood"]) == len(r["log_prior"])
+    assert [r["cluster"] for r in records] == s["assignments"]
+
+
+def _ari(a: list[int], b: list[int]) -> float:
+    """Adjusted Rand index (Hubert and Arabie)."""
+    from collections import Counter
+
+    def pairs(n: float) -> float:
+        return n * (n - 1) / 2
+
+    index = sum(pairs(v) for v in Counter(zip(a, b, strict=True)).values())
+    sa = sum(pairs(v) for v in Counter(a).values())
+    sb = sum(pairs(v) for v in Counter(b).values())
+    expected = sa * sb / pairs(len(a))
+    return (index - expected) / ((sa + sb) / 2 - expected)
+
+
+def test_four_revisited_sites_give_four_clusters():
+    g = torch.Generator().manual_seed(0)
+    sites = torch.tensor([[0.3, 0.3], [-0.3, 0.3], [-0.3, -0.3], [0.3, -0.3]])
+    truth = torch.randint(0, 4, (20,), generator=g)
+    tasks = sites[truth] + 0.02 * torch.randn(20, 2, generator=g)
+    base = NavigationEnv("goal", batch_size=16)
+    schedule = TaskSchedule(tasks)
+    explorer = EpisodeCollector(
+        TransformedEnv(base, schedule),
+        UniformPolicy(-0.1, 0.1, 2, generator=torch.Generator().manual_seed(1)),
+    )
+    mixture = EnvModelMixture(16, 4, hidden=(64, 64), generator=torch.Generator().manual_seed(2))
+    found = []
+    for t in range(len(tasks)):
+        schedule.set_period(t)
+        found.append(mixture.infer(*build_windows(explorer.rollout(), "g1", 4)).cluster)
+    assert 3 <= mixture.num_clusters <= 5, found
+    assert _ari(found, truth.tolist()) >= 0.8, (found, truth.tolist())
+
+
+def test_no_look_ahead(tmp_path):
+    first = np.array([[0.3, 0.3], [-0.3, -0.2]])
+    np.save(tmp_path / "a.npy", first)
+    np.save(tmp_path / "b.npy", np.concatenate([first, [[0.4, -0.4], [0.0, 0.1]]]))
+    common = ["method=llirl", *SMALL_MODELS, "train.iterations=2"]
+    short = build_run(compose_config(*TINY, *common, f"schedule.tasks_file={tmp_path}/a.npy",
+                                     "schedule.num_periods=null"), tmp_path / "a")  # fmt: skip
+    short.train()
+    long = build_run(compose_config(*TINY, *common, f"schedule.tasks_file={tmp_path}/b.npy",
+                                    "schedule.num_periods=null"), tmp_path / "b")  # fmt: skip
+    snapshot = {}
+
+    class Snapshot:
+        def on_period_start(self, period):
+            pass
+
+        def on_period_end(self, period):
+            if period == 1:
+                snapshot["mixture"] = {k: v.clone() for k, v in
+                                       long.method.mixture.state_dict().items()
+                                       if isinstance(v, torch.Tensor)}  # fmt: skip
+                snapshot["library"] = long.method.library.state_dict()
+
+    PeriodClock.of(long.trainer).add_listener(Snapshot())
+    long.train()
+    assert np.array_equal(short.state.returns, long.state.returns[:2])
+    for key, value in short.method.mixture.state_dict().items():
+        if isinstance(value, torch.Tensor):
+            assert torch.equal(value, snapshot["mixture"][key]), key
+    for p, q in zip(short.method.library.policies, snapshot["library"]["policies"], strict=True):
+        assert all(torch.equal(p[k], q[k]) for k in p)
+    a = [json.loads(x) for x in (tmp_path / "a/clusters.jsonl").read_text().splitlines()]
+    b = [json.loads(x) for x in (tmp_path / "b/clusters.jsonl").read_text().splitlines()][:2]
+    for ra, rb in zip(a, b, strict=True):
+        ra.pop("inference_s"), rb.pop("inference_s")
+        assert ra == rb
+
+
+def test_hooks_on_a_stock_torchrl_trainer():
+    torch.manual_seed(0)
+    tasks = torch.tensor([[0.4, 0.4], [-0.4, -0.4], [0.4, 0.4]])
+    base = NavigationEnv("goal", batch_size=16)
+    schedule = TaskSchedule(tasks)
+    env = TransformedEnv(base, schedule)
+    actor = GaussianMLPActor(2, 2, hidden=(16,))
+    optimizer = torch.optim.SGD(actor.parameters(), lr=0.02)
+    trainer = Trainer(
+        collector=EpisodeCollector(env, actor, total_batches=3 * 2),
+        total_frames=10**9, frame_skip=1, optim_steps_per_batch=1,
+        loss_module=ReinforceLoss(actor), optimizer=optimizer,
+        optimization_stepper=DefaultOptimizationStepper(), progress_bar=False,
+    )  # fmt: skip
+    state = LifelongState(num_periods=3, iterations=2)
+    PeriodClock(state, schedule).register(trainer)
+    IterationRecorder(state).register(trainer)
+    mixture = EnvModelMixture(16, 4, hidden=(64, 64), generator=torch.Generator().manual_seed(0))
+    library = PolicyLibrary()
+    explorer = EpisodeCollector(env, UniformPolicy(-0.1, 0.1, 2))
+    inference = ClusterInferenceHook(mixture, library, actor, explorer, model="g1",
+                                     optimizer=optimizer, state=state)  # fmt: skip
+    inference.register(trainer)
+    PolicyWriteBackHook(library, actor, optimizer).register(trainer)
+    initial = {k: v.clone() for k, v in actor.state_dict().items()}
+
+    trainer.train()
+
+    assert inference.assignments == [0, 1, 0]
+    assert len(library) == 2 and library.active == 0
+    # cluster 1's policy was trained in periods 1 and 3 and written back
+    assert not torch.equal(library.policies[0]["log_std"], initial["log_std"])
+    assert all(torch.equal(library.policies[0][k], v) for k, v in actor.state_dict().items())
+    assert state.env_steps > 3 * 2 * 16
