@@ -10,7 +10,7 @@ defaults:
 bench:
   iterations: 20              # iterations timed per round and side
   rounds: 5                   # alternating rounds; medians are reported
-  inference_periods: 20       # periods of the LLIRL inference timing (0: skip it)
+  inference_periods: 50       # periods of the LLIRL inference timing (0: skip it)
 
 progress: false
 

@@ -8,6 +8,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from tests.conftest import ROOT, TINY
 
@@ -56,3 +57,13 @@ def test_multirun_over_seeds(tmp_path):
     summaries = [json.loads((tmp_path / str(i) / "summary.json").read_text()) for i in (0, 1)]
     assert [s["seed"] for s in summaries] == [0, 1]
     assert all(s["status"] == "complete" for s in summaries)
+
+
+@pytest.mark.slow
+def test_default_command_runs_llirl_with_full_sizes(tmp_path):
+    proc = lifelong("schedule.num_periods=3", f"hydra.run.dir={tmp_path}", timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["method"] == "llirl" and summary["env"] == "navigation/goal"
+    assert summary["iterations"] == 100 and summary["episodes"] == 16
+    assert summary["status"] == "complete" and len(summary["assignments"]) == 3

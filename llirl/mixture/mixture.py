@@ -152,17 +152,18 @@ class EnvModelMixture(nn.Module):
     def make_model(self) -> EnvModel:
         return EnvModel(self.in_dim, self.out_dim, hidden=self.hidden, generator=self.generator)
 
-    def candidate(self, x: torch.Tensor, y: torch.Tensor) -> EnvModel:
-        """The model of the potential new cluster ``L + 1`` for this period's data."""
+    def candidate(self, log_likelihood: torch.Tensor) -> EnvModel:
+        """The model of the potential new cluster ``L + 1``, given the existing models'
+        log-likelihoods of this period's data (used by ``copy_best``)."""
         if self.candidate_init == "copy_best" and self.num_clusters:
-            best = self.models[int(self.log_likelihood(x, y).argmax())]
+            best = self.models[int(log_likelihood.argmax())]
             assert isinstance(best, EnvModel)
             return copy.deepcopy(best)
         return self.make_model()
 
     def _optimizer_for(self, model: nn.Module) -> torch.optim.Optimizer:
         if self.model_optimizer == "adam":
-            return torch.optim.Adam(model.parameters(), lr=self.model_lr)
+            return torch.optim.Adam(model.parameters(), lr=self.model_lr, fused=True)
         return torch.optim.SGD(model.parameters(), lr=self.model_lr)
 
     def _add(self, model: EnvModel) -> None:
@@ -180,10 +181,24 @@ class EnvModelMixture(nn.Module):
         the mean over samples times ``temperature``.
         """
         models = list(self.models) if models is None else list(models)
+        return self._reduce(self.sample_log_likelihood(x, y, models))
+
+    @torch.no_grad()
+    def sample_log_likelihood(
+        self, x: torch.Tensor, y: torch.Tensor, models: Sequence[nn.Module]
+    ) -> torch.Tensor:
+        """``log N(y_i; g_l(x_i), sigma^2 I)`` for every model and sample, ``[L, N]`` (float64)."""
         if x.shape[0] == 0:
             raise ValueError("no samples: the period's data holds no complete window")
-        per_sample = torch.stack([self.loss_module.sample_log_likelihood(m, x, y) for m in models])
-        per_sample = per_sample.to(torch.float64)
+        if not models:
+            return torch.zeros(0, x.shape[0], dtype=torch.float64)
+        rows = [self.loss_module.sample_log_likelihood(m, x, y) for m in models]
+        return torch.stack(rows).to(torch.float64)
+
+    def _reduce(self, per_sample: torch.Tensor, keep: torch.Tensor | None = None) -> torch.Tensor:
+        """Per-model log-likelihood from per-sample values (of the samples ``keep`` selects)."""
+        if keep is not None:
+            per_sample = per_sample[:, keep]
         if self.likelihood_mode == "sum":
             return per_sample.sum(-1)
         return per_sample.mean(-1) * self.temperature
@@ -192,15 +207,18 @@ class EnvModelMixture(nn.Module):
         """The posterior over clusters (eq. 16), normalised by log-sum-exp."""
         return normalise_log(log_likelihood.to(torch.float64) + log_prior.to(torch.float64))
 
-    def m_step(self, x: torch.Tensor, y: torch.Tensor, posterior: torch.Tensor) -> None:
+    def m_step(self, x: torch.Tensor, y: torch.Tensor, posterior: torch.Tensor) -> list[int]:
         """One M-step (eq. 18): every model descends its NLL with a step scaled by its posterior.
 
         With SGD the loss of model ``l`` is weighted by ``P_l`` at learning rate ``beta``, which
         is eq. 18. Adam is invariant to the scale of the loss, so there ``P_l`` scales the step
         size instead (``lr = beta * P_l``), as in the authors' code. Models with a posterior
         below ``1e-6`` are skipped.
+
+        Returns:
+            The indices of the models that took a step.
         """
-        self._descend(self.loss_module, self._optimizers, posterior, x, y, self.model_epochs)
+        return self._descend(self.loss_module, self._optimizers, posterior, x, y, self.model_epochs)
 
     def _descend(
         self,
@@ -210,7 +228,7 @@ class EnvModelMixture(nn.Module):
         x: torch.Tensor,
         y: torch.Tensor,
         epochs: int,
-    ) -> None:
+    ) -> list[int]:
         scale_lr = self.model_optimizer == "adam"
         active = [i for i, p in enumerate(posterior.tolist()) if p >= MIN_POSTERIOR]
         weights = torch.zeros(len(optimizers))
@@ -232,6 +250,7 @@ class EnvModelMixture(nn.Module):
                 loss.backward()
                 for i in active:
                     optimizers[i].step()
+        return active
 
     def split(self, episodes: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor] | None:
         """Boolean masks ``(fit, held_out)`` over samples: the last ``holdout`` of the episodes
@@ -266,27 +285,33 @@ class EnvModelMixture(nn.Module):
         if x.shape[0] == 0:
             raise ValueError("no samples: the period's data holds no complete window")
         log_prior = self.prior.log_prior()
-        candidate = self.candidate(x, y)
+        # Per-sample log-likelihoods of every model, kept through EM: a model that takes no
+        # M-step keeps its values, so each E-step evaluates only the models that changed.
+        per_sample = self.sample_log_likelihood(x, y, list(self.models))
+        candidate = self.candidate(self._reduce(per_sample))
         masks = self.split(episodes)
-        x_eval, y_eval = (x, y) if masks is None else (x[masks[1]], y[masks[1]])
+        held_out = None if masks is None else masks[1]
         if masks is not None:
             loss = MixtureMStepLoss(nn.ModuleList([candidate]), sigma=self.sigma)
             opt = self._optimizer_for(candidate)
             fit = masks[0]
             self._descend(loss, [opt], torch.ones(1), x[fit], y[fit], self.candidate_fit_epochs)
-        log_lik = self.log_likelihood(x_eval, y_eval, [*self.models, candidate])
+        per_sample = torch.cat([per_sample, self.sample_log_likelihood(x, y, [candidate])])
+        log_lik = self._reduce(per_sample, held_out)
         initial_log = torch.log_softmax(log_lik + log_prior, dim=0)
         initial = initial_log.exp()
         expanded = int(initial.argmax()) == self.num_clusters  # the candidate is the most probable
         if expanded:
             self._add(candidate)
         keep = self.num_clusters
+        per_sample = per_sample[:keep]
         posterior = self.posterior(log_lik[:keep], log_prior[:keep])
         steps = 0
-        updated = log_lik[:keep]
+        updated = self._reduce(per_sample)
         for steps in range(1, self.em_steps + 1):  # noqa: B007  (steps is reported)
-            self.m_step(x, y, posterior)
-            updated = self.log_likelihood(x, y)
+            active = self.m_step(x, y, posterior)
+            per_sample[active] = self.sample_log_likelihood(x, y, [self.models[i] for i in active])
+            updated = self._reduce(per_sample)
             new_posterior = self.posterior(updated, log_prior[:keep])
             moved = float((new_posterior - posterior).abs().max())
             posterior = new_posterior
