@@ -69,3 +69,14 @@ def test_iterator_yields_total_batches():
     ids = torch.stack([b["collector", "traj_ids"][:, 0] for b in batches]).flatten()
     assert ids.tolist() == list(range(8))
     assert collector.state_dict()["batches"] == 4
+
+
+def test_randomising_schedule_draws_new_tasks_per_batch():
+    base = NavigationEnv("goal", batch_size=4, horizon=3)
+    schedule = TaskSchedule(sampler=base.task_sampler(), randomize=True)
+    collector = EpisodeCollector(TransformedEnv(base, schedule), ConstantPolicy())
+    collector.rollout()
+    first = base.task.clone()
+    collector.rollout()
+    assert len({tuple(r) for r in first.tolist()}) == 4
+    assert not torch.equal(first, base.task)
