@@ -65,6 +65,7 @@ def check_range(
 def validate_run_config(cfg: DictConfig) -> None:
     """Checks every setting the lifelong loop reads; raises on the first bad one."""
     check_range(cfg, "seed", lambda v: v >= 0, ">= 0", integer=True)
+    _validate_device(cfg)
     check_range(
         cfg, "schedule.num_periods", lambda v: v >= 1, ">= 1 (or null)", integer=True, optional=True
     )
@@ -98,6 +99,20 @@ def validate_run_config(cfg: DictConfig) -> None:
     tasks_file = _get(cfg, "schedule.tasks_file", None)
     if tasks_file is not None and not isinstance(tasks_file, str):
         raise ConfigError("schedule.tasks_file", f"must be a path or null, got {tasks_file!r}")
+
+
+def _validate_device(cfg: DictConfig) -> None:
+    import torch
+
+    value = _get(cfg, "device")
+    try:
+        device = torch.device(value)
+    except (RuntimeError, TypeError) as exc:
+        raise ConfigError(
+            "device", f"not a torch device: {value!r} (e.g. cpu, cuda, cuda:0)"
+        ) from exc
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise ConfigError("device", f"{value!r} asked for, but CUDA is not available here; use cpu")
 
 
 def _check_choice(cfg: DictConfig, key: str, allowed: tuple[Any, ...]) -> None:

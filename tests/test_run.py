@@ -97,6 +97,7 @@ BAD = [
     ("policy.init_std=0", "policy.init_std"),
     ("env.horizon=0", "env.horizon"),
     ("seed=-1", "seed"),
+    ("device=gpu0", "device"),
     ("schedule.tasks_file={tmp}/missing.npy", "schedule.tasks_file"),
     ("schedule.tasks_file={tmp}/wide.npy", "schedule.tasks_file"),
     ("schedule.tasks_file={tmp}/nan.npy", "schedule.tasks_file"),

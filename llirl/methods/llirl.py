@@ -122,6 +122,7 @@ class LLIRL(LifelongMethod):
             self.window * (env.obs_dim + env.act_dim),
             self.window * output_dim(kind, env.obs_dim),
             generator=make_generator(seed, "models"),
+            device=env.device,
             **self.mixture_kwargs,
         )
         self.library = PolicyLibrary(keep_optimizer_state=self.keep_optimizer_state)
@@ -142,7 +143,7 @@ class LLIRL(LifelongMethod):
             new_policy_init=self.new_policy_init,
             optimizer=run.optimizer,
             state=run.state,
-            generator=make_generator(seed, "library"),
+            generator=make_generator(seed, "library", env.device),
             on_result=self._record,
         )
         self.write_back = PolicyWriteBackHook(self.library, run.actor, run.optimizer)

@@ -81,7 +81,8 @@ class EnvModelMixture(nn.Module):
         candidate_init: ``"random"`` (fresh weights) or ``"copy_best"`` (a copy of the existing
             model that fits the period's data best). Defaults to ``"random"``.
         hidden: hidden sizes of every model. Defaults to ``(200, 200)``.
-        generator: the generator of model weights and minibatch order.
+        generator: the (CPU) generator of model weights and minibatch order.
+        device: where the models live. Defaults to ``"cpu"``.
     """
 
     loss_module: MixtureMStepLoss
@@ -107,6 +108,7 @@ class EnvModelMixture(nn.Module):
         holdout: float = 0.5,
         hidden: Sequence[int] = (200, 200),
         generator: torch.Generator | None = None,
+        device: str | torch.device = "cpu",
     ) -> None:
         super().__init__()
         if likelihood not in ("sum", "mean"):
@@ -136,6 +138,7 @@ class EnvModelMixture(nn.Module):
         self.candidate_fit_epochs = int(candidate_fit_epochs)
         self.holdout = float(holdout)
         self.hidden = tuple(hidden)
+        self.device = torch.device(device)
         self.generator = generator if generator is not None else torch.Generator().manual_seed(0)
         self.prior = CRPPrior(zeta, hard_counts=hard_counts)
         self.models = nn.ModuleList()
@@ -150,7 +153,8 @@ class EnvModelMixture(nn.Module):
         return len(self.models)
 
     def make_model(self) -> EnvModel:
-        return EnvModel(self.in_dim, self.out_dim, hidden=self.hidden, generator=self.generator)
+        model = EnvModel(self.in_dim, self.out_dim, hidden=self.hidden, generator=self.generator)
+        return model.to(self.device)
 
     def candidate(self, log_likelihood: torch.Tensor) -> EnvModel:
         """The model of the potential new cluster ``L + 1``, given the existing models'

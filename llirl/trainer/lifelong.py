@@ -188,12 +188,13 @@ def build_run(cfg: DictConfig, run_dir: str | Path) -> LifelongRun:
     if cfg.get("threads") is not None:
         torch.set_num_threads(int(cfg.threads))
     seed_everything(seed)
-    generators = {
-        name: make_generator(seed, name) for name in ("tasks", "policy", "explore", "randomize")
-    }
+    device = torch.device(cfg.device)
+    # Task draws stay on the CPU (tasks are tiny); action noise is drawn where the actions live.
+    generators = {name: make_generator(seed, name) for name in ("tasks", "randomize")}
+    generators |= {name: make_generator(seed, name, device) for name in ("policy", "explore")}
 
     m = int(cfg.train.episodes)
-    env = instantiate_node(cfg.env, "env", batch_size=m)
+    env = instantiate_node(cfg.env, "env", batch_size=m, device=device)
     if not isinstance(env, BatchedTaskEnv):
         raise ConfigError("env", f"must build a BatchedTaskEnv, got {type(env).__name__}")
     tasks = _resolve_tasks(cfg, env, generators["tasks"])
@@ -206,7 +207,7 @@ def build_run(cfg: DictConfig, run_dir: str | Path) -> LifelongRun:
         hidden=tuple(cfg.policy.hidden),
         init_std=float(cfg.policy.init_std),
         generator=generators["policy"],
-    )
+    ).to(device)
     loss = instantiate_node(cfg.learner.loss, "learner.loss", actor=actor)
     optimizer = instantiate_node(
         cfg.learner.optimizer, "learner.optimizer", params=actor.parameters()
