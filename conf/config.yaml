@@ -23,6 +23,7 @@ policy:
   init_std: 1.0               # initial action standard deviation
 
 progress: true                # show a progress bar over periods and iterations
+resume: false                 # continue the run in hydra.run.dir after its last finished period
 
 hydra:
   job:

@@ -215,3 +215,28 @@ def check_group_choices(overrides: list[str], conf_dir: str | Path) -> None:
         for option in filter(None, value.split(",")):
             if option not in valid:
                 raise ConfigError(key, f"unknown option {option!r}; valid: {', '.join(valid)}")
+
+
+#: Keys that may differ between a run and its resumption.
+RESUME_FREE_KEYS = ("resume", "progress")
+
+
+def differing_keys(saved: DictConfig, current: DictConfig) -> list[str]:
+    """Dotted keys whose values differ between two configurations (resume-free keys left out)."""
+
+    def flat(cfg: DictConfig) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+
+        def walk(node: Any, prefix: str) -> None:
+            if isinstance(node, dict):
+                for k, v in node.items():
+                    walk(v, f"{prefix}.{k}" if prefix else str(k))
+            else:
+                out[prefix] = node
+
+        walk(OmegaConf.to_container(cfg, resolve=True), "")
+        return out
+
+    a, b = flat(saved), flat(current)
+    keys = sorted(set(a) | set(b))
+    return [k for k in keys if k.split(".")[0] not in RESUME_FREE_KEYS and a.get(k) != b.get(k)]

@@ -18,3 +18,25 @@ class ConfigError(ValueError):
     def __init__(self, key: str, message: str) -> None:
         self.key = key
         super().__init__(f"{key}: {message}")
+
+
+class NumericalError(RuntimeError):
+    """A quantity of the run became non-finite (NaN or infinite).
+
+    Args:
+        quantity: what went bad (``train/loss``, ``policy parameters``, ...).
+        period: the 1-based period, when known.
+        iteration: the 1-based iteration within the period, when known.
+    """
+
+    def __init__(self, quantity: str, period: int | None = None, iteration: int | None = None):
+        self.quantity, self.period, self.iteration = quantity, period, iteration
+        where = "".join(
+            [f" in period {period}" if period is not None else "",
+             f", iteration {iteration}" if iteration is not None else ""]
+        )  # fmt: skip
+        super().__init__(f"non-finite {quantity}{where}; the last complete period is kept")
+
+
+class RunInterrupted(Exception):
+    """The run was asked to stop (SIGINT or SIGTERM) and stopped after an iteration."""

@@ -2,37 +2,84 @@
 
 Composes the configuration from ``conf/``, builds the run through the library, trains it with a
 progress bar, and prints the result. The run directory is Hydra's output directory
-(``hydra.run.dir=...``); it receives ``summary.json``, ``returns.npy``, ``config.yaml`` and the
-logger's files.
+(``hydra.run.dir=...``); it receives ``summary.json``, ``returns.npy``, ``config.yaml``,
+``checkpoint.pt`` and the logger's files. ``resume=true`` with the same ``hydra.run.dir``
+continues an interrupted run after its last finished period.
+
+SIGINT or SIGTERM stops the run after the current iteration: the last finished period's
+checkpoint is kept, ``summary.json`` says ``"interrupted"`` with the command that resumes, and
+the exit status is 130 (SIGINT) or 143 (SIGTERM). A second signal stops at once.
 """
 
 from __future__ import annotations
 
+import json
+import shlex
+import signal
 import sys
 from pathlib import Path
+from types import FrameType
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 from tqdm.auto import tqdm
 
-from llirl.config import check_group_choices
-from llirl.errors import ConfigError
-from llirl.trainer import build_run
+from llirl.config import check_group_choices, differing_keys
+from llirl.errors import ConfigError, RunInterrupted
+from llirl.trainer import LifelongRun, build_run
+from llirl.trainer.results import SUMMARY_FILE
+
+CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
+CONFIG_FILE = "config.yaml"
+
+
+def _resume_command(run_dir: Path) -> str:
+    overrides = [a for a in sys.argv[1:] if not a.startswith(("resume=", "hydra.run.dir="))]
+    args = ["python", "-m", "pipelines.lifelong", *overrides, "resume=true",
+            f"hydra.run.dir={run_dir}"]  # fmt: skip
+    return " ".join(shlex.quote(a) for a in args)
+
+
+def _prepare(cfg: DictConfig, run_dir: Path) -> LifelongRun | None:
+    """Builds the run, or resumes it; ``None`` when a resumed run is already complete."""
+    saved_path = run_dir / CONFIG_FILE
+    if cfg.get("resume") and saved_path.is_file():
+        saved = OmegaConf.load(saved_path)
+        assert isinstance(saved, DictConfig)
+        diff = differing_keys(saved, cfg)
+        if diff:
+            raise ConfigError(
+                "resume",
+                f"the configuration differs from the run's saved one in: {', '.join(diff)}",
+            )
+        summary_path = run_dir / SUMMARY_FILE
+        if summary_path.is_file() and json.loads(summary_path.read_text())["status"] == "complete":
+            print(f"{run_dir} is already complete; nothing to do")
+            return None
+    run = build_run(cfg, run_dir)
+    if cfg.get("resume") and run.resume():
+        print(f"resuming {run_dir} after period {run.state.periods_done}", file=sys.stderr)
+    else:
+        OmegaConf.save(cfg, saved_path)
+    run.resume_command = _resume_command(run_dir)
+    return run
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def main(cfg: DictConfig) -> float | None:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     try:
-        run = build_run(cfg, run_dir)
+        run = _prepare(cfg, run_dir)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         sys.exit(2)
-    OmegaConf.save(cfg, run_dir / "config.yaml")
+    if run is None:
+        return None
     state = run.state
     bar = tqdm(
         total=state.num_periods * state.iterations,
+        initial=state.periods_done * state.iterations,
         desc=f"{run.method.name} on {run.env_name}",
         unit="it",
         disable=not cfg.get("progress", True),
@@ -47,10 +94,25 @@ def main(cfg: DictConfig) -> float | None:
             refresh=False,
         )
 
+    received: list[int] = []
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        if received:  # a second signal: stop now
+            raise KeyboardInterrupt
+        received.append(signum)
+        run.request_stop()
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         summary = run.train(on_iteration)
+    except (RunInterrupted, KeyboardInterrupt):
+        bar.close()
+        print(f"interrupted; resume with: {run.resume_command}", file=sys.stderr)
+        sys.exit(128 + (received[0] if received else signal.SIGINT))
     finally:
         bar.close()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
     print(
         f"{summary['method']} on {summary['env']} (seed {summary['seed']}): "
         f"mean return {summary['mean_return']:.2f} +- {summary['se_return']:.2f} over "
@@ -59,9 +121,6 @@ def main(cfg: DictConfig) -> float | None:
         f"{summary['wall_time_s']:.1f} s; status {summary['status']}; written to {run_dir}"
     )
     return summary["mean_return"]
-
-
-CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 
 
 def cli() -> None:

@@ -29,6 +29,8 @@ class LifelongMethod:
       into ``run.actor`` (and reset or swap optimiser state).
     - :meth:`on_period_end`: the period's training is over; keep what the method keeps.
     - :meth:`hooks`: extra torchrl ``TrainerHookBase`` objects to register on the trainer.
+    - :meth:`state_dict` / :meth:`load_state_dict`: everything it keeps between periods, so
+      that a checkpoint taken after a period restores it exactly.
     - :meth:`summary`: the method's fields of ``summary.json``.
     """
 
@@ -55,6 +57,13 @@ class LifelongMethod:
 
     def hooks(self) -> list[TrainerHookBase]:
         return []
+
+    def state_dict(self) -> dict[str, Any]:
+        """What the method keeps between periods, for checkpoints (nothing by default)."""
+        return {}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        return None
 
     def summary(self) -> dict[str, Any]:
         """``num_clusters`` and ``assignments``; ``None`` for methods without clusters."""

@@ -163,6 +163,23 @@ class LLIRL(LifelongMethod):
             run.logger.log_scalar("lifelong/posterior", float(max(result.posterior)), step=step)
             run.logger.log_scalar("time/inference", record["inference_s"], step=step)
 
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "mixture": self.mixture.state_dict(),
+            "library": self.library.state_dict(),
+            "inference": self.inference.state_dict(),
+            "records": list(self.records),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.mixture.load_state_dict(state["mixture"])
+        self.library.load_state_dict(state["library"])
+        self.inference.load_state_dict(state["inference"])
+        self.records = list(state["records"])
+        # The records file may hold a line of the period the run was interrupted in.
+        text = "".join(json.dumps(r) + "\n" for r in self.records)
+        (self.run.run_dir / RECORDS_FILE).write_text(text)
+
     def summary(self) -> dict[str, Any]:
         done = self.run.state.periods_done
         assignments = [a + 1 for a in self.inference.assignments[:done]]

@@ -20,6 +20,7 @@ from torch import nn
 from torchrl.trainers import Trainer, TrainerHookBase
 
 from llirl.collectors.episodes import EpisodeCollector
+from llirl.errors import NumericalError
 from llirl.methods.library import PolicyLibrary
 from llirl.mixture.mixture import EnvModelMixture, InferenceResult
 from llirl.mixture.models import build_windows
@@ -114,7 +115,10 @@ class ClusterInferenceHook(TrainerHookBase):
     def on_period_start(self, period: int) -> None:
         start = time.perf_counter()
         x, y, episodes, steps = self.explore()
-        result = self.mixture.infer(x, y, episodes)
+        try:
+            result = self.mixture.infer(x, y, episodes)
+        except NumericalError as exc:
+            raise NumericalError(exc.quantity, period + 1) from exc
         while len(self.library) < self.mixture.num_clusters:
             self.library.add(self._new_policy(result))
         self.library.load(result.cluster, self.actor, self.optimizer)
@@ -144,10 +148,17 @@ class ClusterInferenceHook(TrainerHookBase):
         return None
 
     def state_dict(self) -> dict[str, Any]:
-        return {"assignments": list(self.assignments)}
+        return {
+            "assignments": list(self.assignments),
+            "generator": None if self.generator is None else self.generator.get_state(),
+            "explorer": self.explorer.state_dict(),
+        }
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         self.assignments = list(state_dict["assignments"])
+        if self.generator is not None and state_dict.get("generator") is not None:
+            self.generator.set_state(state_dict["generator"])
+        self.explorer.load_state_dict(state_dict["explorer"])
 
 
 class PolicyWriteBackHook(TrainerHookBase):

@@ -21,6 +21,7 @@ import torch
 from tensordict import TensorDict
 from torch import nn
 
+from llirl.errors import NumericalError
 from llirl.mixture.crp import CRPPrior
 from llirl.mixture.loss import MixtureMStepLoss
 from llirl.mixture.models import EnvModel
@@ -321,6 +322,9 @@ class EnvModelMixture(nn.Module):
             posterior = new_posterior
             if moved < self.em_tol:
                 break
+        for name, values in (("log-likelihood", updated), ("posterior", posterior)):
+            if not bool(torch.isfinite(values).all()):
+                raise NumericalError(f"environment-model {name}")
         cluster = int(updated.argmax())
         self.prior.observe(posterior)
         return InferenceResult(

@@ -13,6 +13,7 @@ torchrl ``Trainer``, ours or one built by hand.
 
 from __future__ import annotations
 
+import math
 from typing import Any, Protocol, runtime_checkable
 
 import torch
@@ -21,6 +22,7 @@ from torchrl.record.loggers import Logger
 from torchrl.trainers import Trainer, TrainerHookBase
 
 from llirl.collectors.episodes import episode_returns
+from llirl.errors import NumericalError
 from llirl.trainer.state import LifelongState
 from llirl.transforms.task_schedule import TaskSchedule
 
@@ -83,9 +85,9 @@ class PeriodClock(TrainerHookBase):
         if state.iteration < state.iterations:
             return
         period = state.period
+        state.periods_done = period + 1
         for listener in self.listeners:
             listener.on_period_end(period)
-        state.periods_done = period + 1
         if period + 1 < state.num_periods:
             state.period, state.iteration = period + 1, 0
             self._start(state.period)
@@ -139,6 +141,8 @@ class IterationRecorder(TrainerHookBase):
     def record_batch(self, batch: TensorDictBase) -> None:
         state = self.state
         mean_return = float(episode_returns(batch).mean())
+        if not math.isfinite(mean_return):
+            raise NumericalError("train/return", state.period + 1, state.iteration + 1)
         steps = int(batch.get(("collector", "mask")).sum())
         state.returns[state.period, state.iteration] = mean_return
         state.env_steps += steps
@@ -154,7 +158,11 @@ class IterationRecorder(TrainerHookBase):
             return
         loss = sum(v for k, v in average_losses.items() if str(k).startswith("loss"))
         if isinstance(loss, torch.Tensor):
-            self._pending["train/loss"] = float(loss.detach())
+            value = float(loss.detach())
+            if not math.isfinite(value):
+                state = self.state
+                raise NumericalError("train/loss", state.period + 1, state.iteration + 1)
+            self._pending["train/loss"] = value
         if "grad_norm" in average_losses:
             self._pending["train/grad_norm"] = float(average_losses.get("grad_norm").detach())
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -28,10 +28,17 @@ from llirl.collectors.episodes import EpisodeCollector
 from llirl.config import resolve_num_periods, validate_run_config
 from llirl.envs.batched import BatchedTaskEnv
 from llirl.envs.tasks import load_tasks_file
-from llirl.errors import ConfigError
+from llirl.errors import ConfigError, NumericalError, RunInterrupted
 from llirl.methods.base import LifelongMethod
 from llirl.policies.gaussian import GaussianMLPActor
 from llirl.seeding import make_generator, seed_everything
+from llirl.trainer.checkpoint import (
+    global_rng_state,
+    load_checkpoint,
+    save_checkpoint,
+    set_global_rng_state,
+    trim_csv_scalars,
+)
 from llirl.trainer.hooks import IterationRecorder, PeriodClock
 from llirl.trainer.results import return_metrics, write_returns, write_summary
 from llirl.trainer.state import LifelongState
@@ -76,7 +83,9 @@ class LifelongRun:
     generators: dict[str, torch.Generator]
     env_name: str
     wall_time_s: float = 0.0
-    extra: dict[str, Any] = field(default_factory=dict)
+    #: The command that resumes this run, written into unfinished summaries.
+    resume_command: str | None = None
+    _stop_requested: bool = False
 
     @property
     def base_env(self) -> BatchedTaskEnv:
@@ -104,6 +113,8 @@ class LifelongRun:
         }
         if error is not None:
             summary["error"] = error
+        if status != "complete" and self.resume_command:
+            summary["resume_command"] = self.resume_command
         return summary
 
     def write_files(self, status: str, error: str | None = None) -> dict[str, Any]:
@@ -112,36 +123,110 @@ class LifelongRun:
         write_summary(self.run_dir, summary)
         return summary
 
+    # ---------------------------------------------------------------------------- state
+    def state_dict(self) -> dict[str, Any]:
+        """Everything the run needs to continue after the last finished period."""
+        st = self.state
+        return {
+            "progress": {
+                "periods_done": st.periods_done,
+                "env_steps": st.env_steps,
+                "returns": st.returns.copy(),
+                "wall_time_s": self.wall_time_s,
+            },
+            "schedule": self.schedule.state_dict(),
+            "actor": self.actor.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "collector": self.collector.state_dict(),
+            "generators": {name: g.get_state() for name, g in self.generators.items()},
+            "global_rng": global_rng_state(),
+            "method": self.method.state_dict(),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        progress = state["progress"]
+        st = self.state
+        st.periods_done = int(progress["periods_done"])
+        st.period, st.iteration = min(st.periods_done, st.num_periods - 1), 0
+        st.env_steps = int(progress["env_steps"])
+        st.returns[...] = progress["returns"]
+        self.wall_time_s = float(progress["wall_time_s"])
+        self.schedule.load_state_dict(state["schedule"])
+        self.actor.load_state_dict(state["actor"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.collector.load_state_dict(state["collector"])
+        for name, g in self.generators.items():
+            g.set_state(state["generators"][name])
+        set_global_rng_state(state["global_rng"])
+        self.method.load_state_dict(state["method"])
+
+    def resume(self) -> bool:
+        """Restores the last checkpoint of ``run_dir``; ``False`` when there is none yet.
+
+        The interrupted period is run again from its start, so its log rows are dropped first.
+        """
+        state = load_checkpoint(self.run_dir)
+        if state is None:
+            return False
+        self.load_state_dict(state)
+        trim_csv_scalars(
+            self.run_dir / "logs" / "scalars", self.state.periods_done * self.state.iterations
+        )
+        return True
+
+    def request_stop(self) -> None:
+        """Asks the run to stop after the current iteration (what SIGINT and SIGTERM do)."""
+        self._stop_requested = True
+
     # -------------------------------------------------------------------------- training
     def train(
         self, on_iteration: Callable[[dict[str, float]], None] | None = None
     ) -> dict[str, Any]:
-        """Runs every period and returns the final summary (also written to ``run_dir``).
+        """Runs the remaining periods and returns the final summary (also written to ``run_dir``).
+
+        After every period the run files and a checkpoint are written atomically, so a run
+        killed at any moment can be resumed (:meth:`resume`) from its last finished period.
 
         Args:
             on_iteration: called with each iteration's metrics (a progress bar, say).
 
         Raises:
-            Whatever stops the run; ``summary.json`` then says ``"interrupted"`` or ``"failed"``.
+            RunInterrupted: :meth:`request_stop` was called; ``summary.json`` says
+                ``"interrupted"``.
+            Whatever else stops the run; ``summary.json`` then says ``"failed"``.
         """
+        if self.state.complete:
+            return self.write_files("complete")
         recorder = self.trainer_module("iteration_recorder")
         recorder.on_record = on_iteration
-        start = time.perf_counter()
+        start = time.perf_counter() - self.wall_time_s
         clock = PeriodClock.of(self.trainer)
+        self._stop_requested = False
 
-        class _Writer:
-            def on_period_start(_, period: int) -> None:
+        run = self
+
+        class _Checkpointer:
+            def on_period_start(self, period: int) -> None:
                 return None
 
-            def on_period_end(_, period: int) -> None:
-                self.wall_time_s = time.perf_counter() - start
-                self.write_files("running")
+            def on_period_end(self, period: int) -> None:
+                for name, p in run.actor.named_parameters():
+                    if not bool(torch.isfinite(p).all()):
+                        raise NumericalError(f"policy parameter {name}", period + 1)
+                run.wall_time_s = time.perf_counter() - start
+                save_checkpoint(run.run_dir, run.state_dict())
+                run.write_files("running")
 
-        clock.add_listener(_Writer())
+        def stop_if_asked() -> None:
+            if self._stop_requested:
+                raise RunInterrupted("stopped on request")
+
+        clock.add_listener(_Checkpointer())
+        self.trainer.register_op("post_steps", stop_if_asked)
         self.write_files("running")
         try:
             self.trainer.train()
-        except KeyboardInterrupt:
+        except (KeyboardInterrupt, RunInterrupted):
             self.wall_time_s = time.perf_counter() - start
             self.write_files("interrupted")
             raise

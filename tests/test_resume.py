@@ -1,0 +1,152 @@
+"""Checkpoints and resume: killed runs continue bit for bit, interruptions and NaNs stop cleanly."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from llirl.errors import NumericalError
+from llirl.trainer import build_run
+from llirl.trainer.checkpoint import load_checkpoint
+from tests.conftest import ROOT, compose_config
+
+RUN = ["schedule.num_periods=4", "train.iterations=12", "train.episodes=8", "progress=false",
+       "seed=7"]  # fmt: skip
+METHOD = {"llirl": ["method=llirl", "method.model_hidden=[32,32]"], "ca": ["method=ca"]}
+
+
+def start(run_dir: Path, *extra: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "pipelines.lifelong", *RUN, *extra, f"hydra.run.dir={run_dir}"],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+
+
+def periods_done(run_dir: Path) -> int:
+    try:
+        return json.loads((run_dir / "summary.json").read_text())["periods_done"]
+    except (FileNotFoundError, json.JSONDecodeError, KeyError):
+        return -1
+
+
+def wait_for(test, proc: subprocess.Popen, timeout: float = 120.0) -> None:
+    end = time.monotonic() + timeout
+    while not test():
+        if proc.poll() is not None:
+            raise AssertionError(f"the run ended early: {proc.stderr.read()}")
+        if time.monotonic() > end:
+            raise TimeoutError
+        time.sleep(0.005)
+
+
+def finish(run_dir: Path, *extra: str) -> subprocess.CompletedProcess:
+    proc = start(run_dir, *extra, "resume=true")
+    out, err = proc.communicate(timeout=300)
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
+
+
+def comparable(run_dir: Path) -> tuple[np.ndarray, dict]:
+    summary = json.loads((run_dir / "summary.json").read_text())
+    summary.pop("wall_time_s")
+    return np.load(run_dir / "returns.npy"), summary
+
+
+@pytest.mark.parametrize("method", ["llirl", "ca"])
+def test_sigkill_anywhere_then_resume_is_bit_identical(tmp_path, method):
+    ref = tmp_path / "ref"
+    proc = start(ref, *METHOD[method])
+    assert proc.wait(timeout=300) == 0, proc.stderr.read()
+
+    run = tmp_path / "run"
+    kill_points = [
+        # before the first checkpoint: the run has started but no period is done
+        lambda: (run / "summary.json").exists(),
+        # mid-period: a period after the first checkpoint is under way
+        lambda: periods_done(run) >= 1 and (run / "returns.npy").exists(),
+        # right after a checkpoint
+        lambda: periods_done(run) >= 3,
+    ]
+    seen = []
+    for i, point in enumerate(kill_points):
+        proc = start(run, *METHOD[method], *(["resume=true"] if i else []))
+        wait_for(point, proc)
+        if i == 1:
+            time.sleep(0.05)
+        seen.append(periods_done(run))
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        assert json.loads((run / "summary.json").read_text())["status"] != "complete"
+    assert seen[0] == 0 and seen[1] >= 1 and seen[2] >= 3
+    done = finish(run, *METHOD[method])
+    assert done.returncode == 0, done.stderr
+    a, sa = comparable(ref)
+    b, sb = comparable(run)
+    assert np.array_equal(a, b)
+    assert sa == sb
+
+
+def test_sigint_stops_cleanly_and_resume_completes(tmp_path):
+    run = tmp_path / "run"
+    proc = start(run, "method=ca")
+    wait_for(lambda: periods_done(run) >= 1, proc)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["status"] == "interrupted"
+    assert "resume=true" in summary["resume_command"] and "resume with" in err
+    checkpoint = load_checkpoint(run)
+    assert checkpoint is not None and checkpoint["progress"]["periods_done"] >= 1
+    done = finish(run, "method=ca")
+    assert done.returncode == 0, done.stderr
+    assert json.loads((run / "summary.json").read_text())["status"] == "complete"
+
+
+def test_resume_of_a_finished_run_changes_nothing(tmp_path):
+    run = tmp_path / "run"
+    proc = start(run, "method=ca", "schedule.num_periods=2")
+    assert proc.wait(timeout=300) == 0
+    before = {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()}
+    done = finish(run, "method=ca", "schedule.num_periods=2")
+    assert done.returncode == 0 and "already complete" in done.stdout
+    assert {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()} == before
+
+
+def test_resume_with_another_config_is_refused(tmp_path):
+    run = tmp_path / "run"
+    proc = start(run, "method=ca", "schedule.num_periods=2")
+    assert proc.wait(timeout=300) == 0
+    done = finish(run, "method=ca", "schedule.num_periods=2", "learner.optimizer.lr=0.5")
+    assert done.returncode == 2
+    assert "learner.optimizer.lr" in done.stderr
+
+
+def test_nan_loss_stops_with_the_quantity_period_and_iteration(tmp_path):
+    cfg = compose_config(*RUN, "method=ca", "logger=none")
+    run = build_run(cfg, tmp_path)
+    loss = run.loss
+    original = loss.forward
+    calls = {"n": 0}
+
+    def poisoned(td):
+        calls["n"] += 1
+        out = original(td)
+        if calls["n"] == 12 + 5:  # period 2, iteration 5
+            out["loss_objective"] = out["loss_objective"] * torch.nan
+        return out
+
+    loss.forward = poisoned
+    with pytest.raises(NumericalError, match=r"train/loss in period 2, iteration 5"):
+        run.train()
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["status"] == "failed" and "train/loss" in summary["error"]
+    assert load_checkpoint(tmp_path)["progress"]["periods_done"] == 1  # the last good period
