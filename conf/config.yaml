@@ -1,5 +1,6 @@
 # One lifelong run: `python -m pipelines.lifelong [overrides]`. Every key can be overridden.
 defaults:
+  - run_schema              # typed schema of the keys below (llirl/schema.py)
   - env: navigation/goal      # the dynamic environment (navigation/goal|puddle|both)
   - method: llirl             # how policies are chosen and kept across periods (llirl|ca|...)
   - learner: reinforce        # the policy-gradient learner inside each period

@@ -9,6 +9,8 @@ import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import DictConfig
 
+import llirl  # noqa: F401  (registers the config schemas the YAML files build on)
+
 ROOT = Path(__file__).resolve().parents[1]
 CONF = ROOT / "conf"
 

@@ -88,7 +88,6 @@ BAD = [
     ("schedule.num_periods=-3", "schedule.num_periods"),
     ("train.iterations=0", "train.iterations"),
     ("train.episodes=0", "train.episodes"),
-    ("train.episodes=2.5", "train.episodes"),
     ("learner.optimizer.lr=0", "learner.optimizer.lr"),
     ("learner.optimizer.lr=-0.1", "learner.optimizer.lr"),
     ("learner.gamma=0", "learner.gamma"),
@@ -128,6 +127,25 @@ def test_bad_settings_stop_before_any_work(tmp_path, override, key):
         build_run(cfg, tmp_path / "run")
     assert info.value.key == key and key in str(info.value)
     assert not (tmp_path / "run" / "summary.json").exists()
+
+
+COMPOSE_BAD = [
+    ("train.episodes=2.5", "train.episodes"),
+    ("train.episodes=abc", "train.episodes"),
+    ("seed=x", "seed"),
+    ("learner.optimizer.lr=fast", "learner.optimizer.lr"),
+    ("method.zetta=3", "zetta"),
+    ("method.zeta=much", "method.zeta"),
+    ("policy.hidden=[a]", "policy.hidden"),
+    ("schedule.num_periods=1.5", "schedule.num_periods"),
+]
+
+
+@pytest.mark.parametrize(("override", "key"), COMPOSE_BAD)
+def test_wrong_types_and_unknown_keys_are_refused_while_composing(override, key):
+    """The typed schemas (llirl/schema.py) refuse these before the run is even built."""
+    with pytest.raises(Exception, match=key.replace(".", r"\.")):
+        compose_config(*TINY, "method=llirl", override)
 
 
 def test_failed_run_never_says_complete(tmp_path, monkeypatch):

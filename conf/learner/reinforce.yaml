@@ -1,4 +1,7 @@
 # REINFORCE without a critic (the paper's navigation learner).
+defaults:
+  - reinforce_schema
+  - _self_
 name: reinforce
 gamma: 0.99                   # discount of the reward-to-go, in (0, 1]
 max_grad_norm: 1.0            # gradient-norm clip (null: no clipping)

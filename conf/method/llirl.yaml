@@ -1,4 +1,7 @@
 # LLIRL: policies and environment models clustered online (CRP prior, EM), Algorithm 1.
+defaults:
+  - llirl_schema
+  - _self_
 _target_: llirl.methods.LLIRL
 name: llirl
 zeta: 1.0                     # CRP concentration: larger opens new clusters more readily

@@ -1,4 +1,7 @@
 # Type II: the puddles change; environment model g2 (next state).
+defaults:
+  - navigation_schema
+  - _self_
 _target_: llirl.envs.NavigationEnv
 name: navigation/puddle           # the name written to summary.json
 variant: puddle

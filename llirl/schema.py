@@ -1,0 +1,136 @@
+"""Typed schemas of the configuration groups, registered in Hydra's ConfigStore.
+
+Each YAML file of ``conf/`` starts from one of these schemas (``defaults: [<name>_schema]``), so
+Hydra refuses a value of the wrong type (``train.episodes=abc``) or a key that does not exist
+(``method.zetta=2``) while composing, naming the key. The ranges of the values are checked by
+:func:`llirl.config.validate_run_config` before any work.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Optional
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING
+
+# Hydra's structured configs need ``typing.Optional`` / ``List`` at runtime on Python 3.10, so
+# the annotations below avoid the ``X | None`` spelling.
+
+
+@dataclass
+class ScheduleSchema:
+    num_periods: Optional[int] = None  # noqa: UP045
+    tasks_file: Optional[str] = None  # noqa: UP045
+
+
+@dataclass
+class TrainSchema:
+    iterations: int = 100
+    episodes: int = 16
+
+
+@dataclass
+class PolicySchema:
+    hidden: list[int] = field(default_factory=lambda: [200, 200])
+    init_std: float = 1.0
+
+
+@dataclass
+class RunSchema:
+    env: Any = MISSING
+    method: Any = MISSING
+    learner: Any = MISSING
+    logger: Any = MISSING
+    seed: int = 0
+    device: str = "cpu"
+    threads: Optional[int] = 1  # noqa: UP045
+    schedule: ScheduleSchema = field(default_factory=ScheduleSchema)
+    train: TrainSchema = field(default_factory=TrainSchema)
+    policy: PolicySchema = field(default_factory=PolicySchema)
+    progress: bool = True
+    resume: bool = False
+
+
+@dataclass
+class NavigationEnvSchema:
+    _target_: str = "llirl.envs.NavigationEnv"
+    name: str = MISSING
+    variant: str = MISSING
+    horizon: int = 100
+    model: str = MISSING
+
+
+@dataclass
+class CASchema:
+    _target_: str = "llirl.methods.ContinualAdaptation"
+    name: str = "ca"
+
+
+@dataclass
+class LLIRLSchema:
+    _target_: str = "llirl.methods.LLIRL"
+    name: str = "llirl"
+    zeta: float = 1.0
+    window: int = 4
+    sigma: float = 0.25
+    likelihood: str = "sum"
+    temperature: float = 1.0
+    hard_counts: bool = False
+    model: Optional[str] = None  # noqa: UP045
+    model_hidden: list[int] = field(default_factory=lambda: [200, 200])
+    model_lr: float = 1e-3
+    model_optimizer: str = "adam"
+    model_batch_size: int = 32
+    model_epochs: int = 1
+    em_steps: int = 5
+    em_tol: float = 1e-3
+    candidate_init: str = "random"
+    candidate_fit_epochs: int = 1
+    holdout: float = 0.5
+    explore_episodes: int = 1
+    new_policy_init: str = "from_best"
+    keep_optimizer_state: bool = True
+
+
+@dataclass
+class ReinforceLossSchema:
+    _target_: str = "llirl.objectives.ReinforceLoss"
+    gamma: float = 0.99
+    normalize_returns: bool = False
+
+
+@dataclass
+class OptimizerSchema:
+    _target_: str = "torch.optim.SGD"
+    lr: float = 0.02
+
+
+@dataclass
+class ReinforceSchema:
+    name: str = "reinforce"
+    gamma: float = 0.99
+    max_grad_norm: Optional[float] = 1.0  # noqa: UP045
+    loss: ReinforceLossSchema = field(default_factory=ReinforceLossSchema)
+    optimizer: OptimizerSchema = field(default_factory=OptimizerSchema)
+
+
+@dataclass
+class LoggerSchema:
+    _target_: Optional[str] = None  # noqa: UP045
+    exp_name: str = "logs"
+
+
+def register_schemas() -> None:
+    """Stores the schemas: ``run_schema``, ``env/navigation_schema``, ``method/ca_schema``,
+    ``method/llirl_schema``, ``learner/reinforce_schema``, ``logger/logger_schema``."""
+    cs = ConfigStore.instance()
+    cs.store(name="run_schema", node=RunSchema)
+    cs.store(group="env", name="navigation_schema", node=NavigationEnvSchema)
+    cs.store(group="method", name="ca_schema", node=CASchema)
+    cs.store(group="method", name="llirl_schema", node=LLIRLSchema)
+    cs.store(group="learner", name="reinforce_schema", node=ReinforceSchema)
+    cs.store(group="logger", name="logger_schema", node=LoggerSchema)
+
+
+register_schemas()
