@@ -136,6 +136,7 @@ _METHOD_RANGES: dict[str, tuple[Callable[[float], bool], str, bool]] = {
     "candidate_fit_epochs": (lambda v: v >= 0, ">= 0", True),
     "holdout": (lambda v: 0 <= v < 1, "in [0, 1)", False),
     "explore_episodes": (lambda v: v >= 1, ">= 1", True),
+    "pretrain_iterations": (lambda v: v >= 1, ">= 1", True),
 }
 _METHOD_CHOICES: dict[str, tuple[Any, ...]] = {
     "likelihood": ("sum", "mean"),

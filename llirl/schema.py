@@ -94,6 +94,15 @@ class LLIRLSchema:
 
 
 @dataclass
+class RobustSchema:
+    _target_: str = "llirl.methods.Robust"
+    name: str = "robust"
+    pretrain_iterations: int = 100
+    pretrain_cache: bool = True
+    pretrain_cache_dir: Optional[str] = None  # noqa: UP045
+
+
+@dataclass
 class ReinforceLossSchema:
     _target_: str = "llirl.objectives.ReinforceLoss"
     gamma: float = 0.99
@@ -129,6 +138,7 @@ def register_schemas() -> None:
     cs.store(group="env", name="navigation_schema", node=NavigationEnvSchema)
     cs.store(group="method", name="ca_schema", node=CASchema)
     cs.store(group="method", name="llirl_schema", node=LLIRLSchema)
+    cs.store(group="method", name="robust_schema", node=RobustSchema)
     cs.store(group="learner", name="reinforce_schema", node=ReinforceSchema)
     cs.store(group="logger", name="logger_schema", node=LoggerSchema)
 

@@ -5,6 +5,8 @@ from llirl.methods.ca import ContinualAdaptation
 from llirl.methods.library import PolicyLibrary
 from llirl.methods.llirl import LLIRL
 from llirl.methods.llirl_hooks import ClusterInferenceHook, PolicyWriteBackHook
+from llirl.methods.pretrained import PretrainedRestart
+from llirl.methods.robust import Robust
 
 __all__ = [
     "LLIRL",
@@ -13,4 +15,6 @@ __all__ = [
     "LifelongMethod",
     "PolicyLibrary",
     "PolicyWriteBackHook",
+    "PretrainedRestart",
+    "Robust",
 ]

@@ -1,0 +1,151 @@
+"""Baselines that pre-train a universal policy, then restart from it at every period.
+
+The paper's protocol for Robust, Adaptive and MAML: a universal policy is trained on tasks drawn
+from the task distribution (never on the run's task sequence), then every period starts again
+from it and adapts with the same per-period budget as LLIRL ("adaptation at execution time").
+:class:`PretrainedRestart` holds that protocol once; a subclass provides :meth:`pretrain`.
+
+Pre-training draws from its own generators (the ``pretrain`` stream of the run's seed), so the
+evaluation streams (tasks, actions) are the same whether the universal policy was trained now or
+read from the cache. The cache key is a hash of every setting that determines the policy.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import time
+from contextlib import contextmanager
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import torch
+from omegaconf import OmegaConf
+
+from llirl.methods.base import LifelongMethod
+from llirl.seeding import make_generator
+from llirl.trainer.results import atomic_write_bytes
+
+if TYPE_CHECKING:
+    from collections.abc import Iterator
+
+    from llirl.trainer.lifelong import LifelongRun
+
+DEFAULT_CACHE_DIR = Path(os.environ.get("LLIRL_CACHE_DIR", Path.home() / ".cache" / "llirl"))
+
+
+class PretrainedRestart(LifelongMethod):
+    """Pre-trains (or loads) a universal policy; every period restarts from it.
+
+    Keyword Args:
+        pretrain_iterations: policy iterations of pre-training (``m`` episodes each).
+        pretrain_cache: read and write the universal policy in the cache. Defaults to ``True``.
+        pretrain_cache_dir: the cache folder; ``None`` for ``$LLIRL_CACHE_DIR`` or
+            ``~/.cache/llirl``.
+    """
+
+    def __init__(
+        self,
+        *,
+        pretrain_iterations: int = 100,
+        pretrain_cache: bool = True,
+        pretrain_cache_dir: str | None = None,
+    ) -> None:
+        super().__init__()
+        if int(pretrain_iterations) < 1:
+            raise ValueError(f"pretrain_iterations must be >= 1, got {pretrain_iterations}")
+        self.pretrain_iterations = int(pretrain_iterations)
+        self.pretrain_cache = bool(pretrain_cache)
+        self.cache_dir = Path(pretrain_cache_dir) if pretrain_cache_dir else DEFAULT_CACHE_DIR
+        self.universal: dict[str, torch.Tensor] | None = None
+        self.pretrain_info: dict[str, Any] = {}
+
+    # ----------------------------------------------------------------------- subclass API
+    def pretrain(self, run: LifelongRun, generator: torch.Generator) -> int:
+        """Trains ``run.actor`` into the universal policy; returns the environment steps used.
+
+        ``generator`` is the pre-training stream; the actor and the schedule already draw
+        from it while this runs (see :meth:`pretrain_streams`).
+        """
+        raise NotImplementedError
+
+    def cache_settings(self) -> dict[str, Any]:
+        """Method settings that change the universal policy (beyond the run's own)."""
+        return {"pretrain_iterations": self.pretrain_iterations}
+
+    # -------------------------------------------------------------------------- protocol
+    def cache_key(self) -> str:
+        cfg = self.run.cfg
+        settings = {
+            "method": type(self).__name__,
+            "method_settings": self.cache_settings(),
+            "env": OmegaConf.to_container(cfg.env, resolve=True),
+            "learner": OmegaConf.to_container(cfg.learner, resolve=True),
+            "policy": OmegaConf.to_container(cfg.policy, resolve=True),
+            "episodes": int(cfg.train.episodes),
+            "seed": int(cfg.seed),
+            "torch": torch.__version__.split("+")[0],
+        }
+        text = json.dumps(settings, sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+    @contextmanager
+    def pretrain_streams(self, generator: torch.Generator) -> Iterator[None]:
+        """Makes the actor and the schedule draw from ``generator`` for the duration."""
+        run = self.run
+        actor_gen, schedule_gen = run.actor.generator, run.schedule.generator
+        run.actor.generator, run.schedule.generator = generator, generator
+        try:
+            yield
+        finally:
+            run.actor.generator, run.schedule.generator = actor_gen, schedule_gen
+
+    def _load_or_train(self) -> None:
+        run = self.run
+        path = self.cache_dir / f"{self.name}-{self.cache_key()}.pt"
+        if self.pretrain_cache and path.is_file():
+            cached = torch.load(path, map_location=run.actor.log_std.device, weights_only=False)
+            self.universal = cached["policy"]
+            self.pretrain_info = {**cached["info"], "pretrain_cached": True}
+            return
+        generator = make_generator(int(run.cfg.seed), "pretrain", run.actor.log_std.device)
+        start = time.perf_counter()
+        with self.pretrain_streams(generator):
+            steps = self.pretrain(run, generator)
+        self.universal = {k: v.detach().clone() for k, v in run.actor.state_dict().items()}
+        self.pretrain_info = {
+            "pretrain_env_steps": int(steps),
+            "pretrain_wall_time_s": round(time.perf_counter() - start, 3),
+        }
+        if self.pretrain_cache:
+            buf = io.BytesIO()
+            torch.save({"policy": self.universal, "info": self.pretrain_info}, buf)
+            atomic_write_bytes(path, buf.getvalue())
+        self.pretrain_info["pretrain_cached"] = False
+
+    def on_period_start(self, period: int) -> None:
+        run = self.run
+        if self.universal is None:
+            self._load_or_train()
+            run.state.env_steps += self.pretrain_info["pretrain_env_steps"]
+        assert self.universal is not None
+        run.actor.load_state_dict(self.universal)
+        run.actor.zero_grad(set_to_none=True)  # no gradient of pre-training may leak in
+        run.optimizer.state.clear()
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"universal": self.universal, "pretrain_info": dict(self.pretrain_info)}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.universal = state["universal"]
+        self.pretrain_info = dict(state["pretrain_info"])
+
+    def summary(self) -> dict[str, Any]:
+        info = self.pretrain_info
+        return {
+            **super().summary(),
+            "pretrain_env_steps": info.get("pretrain_env_steps"),
+            "pretrain_wall_time_s": info.get("pretrain_wall_time_s"),
+        }
