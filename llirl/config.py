@@ -137,6 +137,9 @@ _METHOD_RANGES: dict[str, tuple[Callable[[float], bool], str, bool]] = {
     "holdout": (lambda v: 0 <= v < 1, "in [0, 1)", False),
     "explore_episodes": (lambda v: v >= 1, ">= 1", True),
     "pretrain_iterations": (lambda v: v >= 1, ">= 1", True),
+    "history": (lambda v: v >= 1, ">= 1", True),
+    "embed": (lambda v: v >= 1, ">= 1", True),
+    "hidden": (lambda v: v >= 1, ">= 1", True),
 }
 _METHOD_CHOICES: dict[str, tuple[Any, ...]] = {
     "likelihood": ("sum", "mean"),

@@ -103,6 +103,15 @@ class RobustSchema:
 
 
 @dataclass
+class AdaptiveSchema(RobustSchema):
+    _target_: str = "llirl.methods.Adaptive"
+    name: str = "adaptive"
+    history: int = 5
+    embed: int = 200
+    hidden: int = 200
+
+
+@dataclass
 class ReinforceLossSchema:
     _target_: str = "llirl.objectives.ReinforceLoss"
     gamma: float = 0.99
@@ -139,6 +148,7 @@ def register_schemas() -> None:
     cs.store(group="method", name="ca_schema", node=CASchema)
     cs.store(group="method", name="llirl_schema", node=LLIRLSchema)
     cs.store(group="method", name="robust_schema", node=RobustSchema)
+    cs.store(group="method", name="adaptive_schema", node=AdaptiveSchema)
     cs.store(group="learner", name="reinforce_schema", node=ReinforceSchema)
     cs.store(group="logger", name="logger_schema", node=LoggerSchema)
 

@@ -46,7 +46,10 @@ class EpisodeCollector(BaseCollector):
     Args:
         env: a batched environment, ``batch_size=[m]``.
         policy: a module reading ``"observation"`` and writing ``"action"``. When it has a
-            ``sample(observation) -> (action, log_prob)`` method, the fast path uses it.
+            ``sample(observation) -> (action, log_prob)`` method, the fast path uses it. A policy
+            with ``history = k > 1`` gets the window of the last ``k`` observations instead
+            (``[m, k, obs_dim]``, the first observation repeated at an episode's start), and
+            the batch holds the windows as ``"observation_history"``.
 
     Keyword Args:
         total_batches: how many batches the iterator yields; ``None`` for no end.
@@ -81,6 +84,12 @@ class EpisodeCollector(BaseCollector):
         self.init_random_frames = 0
         self.frames = 0
         self.batches = 0
+        self.history = int(getattr(policy, "history", 1))
+        if self.history > 1 and self._fast_env is None:
+            raise ValueError(
+                "a policy over observation windows needs a BatchedTaskEnv with reset-only "
+                "transforms"
+            )
 
     # ------------------------------------------------------------------------------ rollouts
     def _sample(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
@@ -111,11 +120,19 @@ class EpisodeCollector(BaseCollector):
         obs = self.env.reset().get("observation")
         alive = torch.ones(self.num_rows, dtype=torch.bool, device=obs.device)
         steps: list[tuple[Any, ...]] = []
+        windows: list[torch.Tensor] = []
+        window = obs.unsqueeze(1).expand(-1, self.history, -1) if self.history > 1 else None
         for _ in range(self.max_steps):
-            action, log_prob = self._sample(obs)
+            if window is not None:
+                windows.append(window)
+                action, log_prob = self._sample(window)
+            else:
+                action, log_prob = self._sample(obs)
             next_obs, reward, terminated, truncated = env.advance(action)
             steps.append((obs, action, log_prob, next_obs, reward, terminated, truncated, alive))
             obs = next_obs
+            if window is not None:
+                window = torch.cat([window[:, 1:], next_obs.unsqueeze(1)], dim=1)
             alive = alive & ~(terminated | truncated)
             if not bool(alive.any()):
                 break
@@ -141,6 +158,8 @@ class EpisodeCollector(BaseCollector):
         }
         if cols[2][0] is not None:
             out["action_log_prob"] = torch.stack(cols[2], 1)
+        if windows:
+            out["observation_history"] = torch.stack(windows, 1)
         return TensorDict(out, batch_size=mask.shape, device=obs.device)
 
     def _env_rollout(self) -> TensorDictBase:

@@ -1,5 +1,6 @@
 """Lifelong methods behind one interface (:class:`LifelongMethod`)."""
 
+from llirl.methods.adaptive import Adaptive
 from llirl.methods.base import LifelongMethod
 from llirl.methods.ca import ContinualAdaptation
 from llirl.methods.library import PolicyLibrary
@@ -10,6 +11,7 @@ from llirl.methods.robust import Robust
 
 __all__ = [
     "LLIRL",
+    "Adaptive",
     "ClusterInferenceHook",
     "ContinualAdaptation",
     "LifelongMethod",

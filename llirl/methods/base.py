@@ -12,7 +12,12 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+import torch
+from omegaconf import DictConfig
+from tensordict.nn import TensorDictModuleBase
 from torchrl.trainers import TrainerHookBase
+
+from llirl.envs.batched import BatchedTaskEnv
 
 if TYPE_CHECKING:
     from llirl.trainer.lifelong import LifelongRun
@@ -23,8 +28,9 @@ class LifelongMethod:
 
     A subclass overrides what it needs:
 
-    - :meth:`setup`: once, after the run is built and before training (pre-training goes here);
-      call ``super().setup(run)`` to keep :attr:`run`.
+    - :meth:`make_actor`: the policy to train, when it is not the Gaussian MLP.
+    - :meth:`setup`: once, after the run is built and before training; call
+      ``super().setup(run)`` to keep :attr:`run`.
     - :meth:`on_period_start`: the period's task is set; load the policy the period starts from
       into ``run.actor`` (and reset or swap optimiser state).
     - :meth:`on_period_end`: the period's training is over; keep what the method keeps.
@@ -53,6 +59,12 @@ class LifelongMethod:
         return None
 
     def on_period_end(self, period: int) -> None:
+        return None
+
+    def make_actor(
+        self, env: BatchedTaskEnv, cfg: DictConfig, generator: torch.Generator
+    ) -> TensorDictModuleBase | None:
+        """The policy this method trains; ``None`` for the Gaussian MLP of ``cfg.policy``."""
         return None
 
     def hooks(self) -> list[TrainerHookBase]:

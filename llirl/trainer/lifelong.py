@@ -72,7 +72,7 @@ class LifelongRun:
     run_dir: Path
     env: TransformedEnv
     schedule: TaskSchedule
-    actor: GaussianMLPActor
+    actor: Any
     loss: torch.nn.Module
     optimizer: torch.optim.Optimizer
     collector: EpisodeCollector
@@ -286,20 +286,23 @@ def build_run(cfg: DictConfig, run_dir: str | Path) -> LifelongRun:
     schedule = TaskSchedule(tasks, sampler=env.task_sampler(), generator=generators["randomize"])
     tenv = TransformedEnv(env, schedule)
 
-    actor = GaussianMLPActor(
+    method = instantiate_node(cfg.method, "method")
+    if not isinstance(method, LifelongMethod):
+        raise ConfigError("method", f"must build a LifelongMethod, got {type(method).__name__}")
+    actor = method.make_actor(env, cfg, generators["policy"]) or GaussianMLPActor(
         env.obs_dim,
         env.act_dim,
         hidden=tuple(cfg.policy.hidden),
         init_std=float(cfg.policy.init_std),
         generator=generators["policy"],
-    ).to(device)
+    )
+    actor = actor.to(device)
     loss = instantiate_node(cfg.learner.loss, "learner.loss", actor=actor)
+    if hasattr(actor, "observation_key") and hasattr(loss, "set_keys"):
+        loss.set_keys(observation=actor.observation_key)
     optimizer = instantiate_node(
         cfg.learner.optimizer, "learner.optimizer", params=actor.parameters()
     )
-    method = instantiate_node(cfg.method, "method")
-    if not isinstance(method, LifelongMethod):
-        raise ConfigError("method", f"must build a LifelongMethod, got {type(method).__name__}")
 
     num_periods, iterations = int(tasks.shape[0]), int(cfg.train.iterations)
     state = LifelongState(num_periods=num_periods, iterations=iterations)
