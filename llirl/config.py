@@ -140,6 +140,10 @@ _METHOD_RANGES: dict[str, tuple[Callable[[float], bool], str, bool]] = {
     "history": (lambda v: v >= 1, ">= 1", True),
     "embed": (lambda v: v >= 1, ">= 1", True),
     "hidden": (lambda v: v >= 1, ">= 1", True),
+    "meta_batch": (lambda v: v >= 1, ">= 1", True),
+    "inner_lr": (lambda v: v > 0, "> 0", False),
+    "inner_steps": (lambda v: v >= 1, ">= 1", True),
+    "outer_lr": (lambda v: v > 0, "> 0", False),
 }
 _METHOD_CHOICES: dict[str, tuple[Any, ...]] = {
     "likelihood": ("sum", "mean"),

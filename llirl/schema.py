@@ -112,6 +112,18 @@ class AdaptiveSchema(RobustSchema):
 
 
 @dataclass
+class MAMLSchema(RobustSchema):
+    _target_: str = "llirl.methods.MAML"
+    name: str = "maml"
+    meta_batch: int = 16
+    inner_lr: float = 0.02
+    inner_steps: int = 1
+    inner_max_grad_norm: Optional[float] = 1.0  # noqa: UP045
+    first_order: bool = False
+    outer_lr: float = 1e-3
+
+
+@dataclass
 class ReinforceLossSchema:
     _target_: str = "llirl.objectives.ReinforceLoss"
     gamma: float = 0.99
@@ -149,6 +161,7 @@ def register_schemas() -> None:
     cs.store(group="method", name="llirl_schema", node=LLIRLSchema)
     cs.store(group="method", name="robust_schema", node=RobustSchema)
     cs.store(group="method", name="adaptive_schema", node=AdaptiveSchema)
+    cs.store(group="method", name="maml_schema", node=MAMLSchema)
     cs.store(group="learner", name="reinforce_schema", node=ReinforceSchema)
     cs.store(group="logger", name="logger_schema", node=LoggerSchema)
 

@@ -30,6 +30,33 @@ def discounted_reward_to_go(reward: torch.Tensor, gamma: float) -> torch.Tensor:
     return reward @ discount.transpose(0, 1)
 
 
+def reinforce_objective(
+    log_prob: torch.Tensor,
+    reward: torch.Tensor,
+    mask: torch.Tensor,
+    gamma: float,
+    *,
+    normalize_returns: bool = False,
+) -> torch.Tensor:
+    """The REINFORCE loss of one batch ``[..., T]``: mean over valid steps of ``-log pi * G``.
+
+    Args:
+        log_prob: log-probabilities of the actions taken, ``[..., T]``.
+        reward: rewards ``[..., T]`` (steps past an episode's end are masked here).
+        mask: the valid steps ``[..., T]``.
+        gamma: the discount of the reward-to-go.
+        normalize_returns: standardise the reward-to-go over the valid steps.
+    """
+    mask = mask.to(log_prob.dtype)
+    returns = discounted_reward_to_go(reward * mask, gamma)
+    valid = mask.sum().clamp(min=1.0)
+    if normalize_returns:
+        mean = (returns * mask).sum() / valid
+        std = (((returns - mean) * mask).pow(2).sum() / valid).sqrt()
+        returns = (returns - mean) / (std + 1e-8)
+    return -(log_prob * returns.detach() * mask).sum() / valid
+
+
 class ReinforceLoss(LossModule):
     """Vanilla policy gradient with discounted reward-to-go and no baseline.
 
@@ -83,23 +110,16 @@ class ReinforceLoss(LossModule):
 
     @property
     def out_keys(self) -> list[NestedKey]:
-        return ["loss_objective", "return_to_go"]
+        return ["loss_objective"]
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         keys = self.tensor_keys
-        mask = tensordict.get(keys.mask).to(torch.float32)
-        reward = tensordict.get(keys.reward).squeeze(-1) * mask
-        returns = discounted_reward_to_go(reward, self.gamma)
-        valid = mask.sum().clamp(min=1.0)
-        if self.normalize_returns:
-            mean = (returns * mask).sum() / valid
-            std = (((returns - mean) * mask).pow(2).sum() / valid).sqrt()
-            returns = (returns - mean) / (std + 1e-8)
+        mask = tensordict.get(keys.mask)
+        reward = tensordict.get(keys.reward).squeeze(-1)
         log_prob = self.actor.log_prob(
             tensordict.get(keys.observation), tensordict.get(keys.action)
         )
-        loss = -(log_prob * returns.detach() * mask).sum() / valid
-        return TensorDict(
-            {"loss_objective": loss, "return_to_go": ((returns * mask).sum() / valid).detach()},
-            batch_size=[],
+        loss = reinforce_objective(
+            log_prob, reward, mask, self.gamma, normalize_returns=self.normalize_returns
         )
+        return TensorDict({"loss_objective": loss}, batch_size=[])

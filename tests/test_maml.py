@@ -1,0 +1,97 @@
+"""MAML: the functional inner step by hand, second-order meta-gradients, meta-training helps."""
+
+from __future__ import annotations
+
+import copy
+
+import torch
+from torchrl.envs import TransformedEnv
+
+from llirl.collectors import EpisodeCollector, episode_returns
+from llirl.envs import NavigationEnv
+from llirl.objectives import ReinforceLoss
+from llirl.trainer import build_run
+from llirl.transforms import TaskSchedule
+from tests.conftest import TINY, compose_config
+
+
+def tiny_maml(tmp_path, *extra):
+    cfg = compose_config(*TINY, "method=maml", "method.meta_batch=2", "policy.hidden=[8]",
+                         "method.pretrain_iterations=1",
+                         f"method.pretrain_cache_dir={tmp_path / 'cache'}", *extra)  # fmt: skip
+    return build_run(cfg, tmp_path / "run")
+
+
+def task_batch(run, k: int = 2, m: int = 4):
+    """A [k, m, T] batch: task i's rows collected with the meta-policy."""
+    env = NavigationEnv("goal", batch_size=k * m, horizon=30)
+    env.set_task(torch.tensor([[0.3, 0.3], [-0.3, 0.1]]).repeat_interleave(m, 0))
+    torch.manual_seed(0)
+    batch = EpisodeCollector(env, run.actor).rollout()
+    return batch.reshape(k, m, -1)
+
+
+def test_inner_step_equals_a_hand_made_gradient_step(tmp_path):
+    run = tiny_maml(tmp_path)
+    maml = run.method
+    batch = task_batch(run)
+    meta = dict(run.actor.named_parameters())
+    fast = {n: p.detach().unsqueeze(0).expand(2, *p.shape) for n, p in meta.items()}
+    got = maml.inner_step(fast, maml.task_data(batch))
+    for k in range(2):
+        actor = copy.deepcopy(run.actor)
+        loss = ReinforceLoss(actor, gamma=run.loss.gamma)(batch[k])["loss_objective"]
+        grads = torch.autograd.grad(loss, list(actor.parameters()))
+        norm = torch.sqrt(sum(g.pow(2).sum() for g in grads))
+        scale = min(1.0, maml.inner_max_grad_norm / (float(norm) + 1e-6))
+        for (name, p), g in zip(actor.named_parameters(), grads, strict=True):
+            expected = p - maml.inner_lr * scale * g
+            assert torch.allclose(got[name][k], expected, atol=1e-6), name
+
+
+def test_second_order_meta_gradient_reaches_the_meta_parameters(tmp_path):
+    grads = {}
+    for order in ("second", "first"):
+        run = tiny_maml(tmp_path / order, f"method.first_order={order == 'first'}")
+        maml = run.method
+        batch = task_batch(run)
+        meta = dict(run.actor.named_parameters())
+        fast = {n: p.unsqueeze(0).expand(2, *p.shape) for n, p in meta.items()}
+        fast = maml.inner_step(fast, maml.task_data(batch))
+        loss = torch.func.vmap(maml.task_loss)(fast, maml.task_data(batch)).mean()
+        grads[order] = torch.autograd.grad(loss, list(meta.values()))
+    assert all(torch.isfinite(g).all() and g.abs().sum() > 0 for g in grads["second"])
+    # the second-order terms change the meta-gradient
+    assert any(not torch.allclose(a, b) for a, b in zip(grads["second"], grads["first"],
+                                                         strict=True))  # fmt: skip
+
+
+def test_maml_end_to_end(tmp_path):
+    run = tiny_maml(tmp_path)
+    summary = run.train()
+    assert summary["status"] == "complete" and summary["method"] == "maml"
+    # one meta-iteration: 2 tasks x 4 episodes, before and after the inner step
+    assert 0 < summary["pretrain_env_steps"] <= 2 * 2 * 4 * 100
+
+
+def _random_task_return(actor, seed: int) -> float:
+    base = NavigationEnv("goal", batch_size=64)
+    schedule = TaskSchedule(sampler=base.task_sampler(), randomize=True,
+                            generator=torch.Generator().manual_seed(seed))  # fmt: skip
+    collector = EpisodeCollector(TransformedEnv(base, schedule), actor)
+    return float(torch.stack([episode_returns(collector.rollout()) for _ in range(3)]).mean())
+
+
+def test_meta_training_improves_the_return_on_random_tasks(tmp_path):
+    cfg = compose_config(
+        "method=maml", "method.pretrain_iterations=15", "method.meta_batch=8",
+        "method.outer_lr=0.01", "logger=none", "schedule.num_periods=1", "train.iterations=1",
+        f"method.pretrain_cache_dir={tmp_path / 'c'}",
+    )  # fmt: skip
+    run = build_run(cfg, tmp_path / "run")
+    before = _random_task_return(run.actor, seed=11)
+    run.train()
+    run.actor.load_state_dict(run.method.universal)
+    after = _random_task_return(run.actor, seed=11)
+    # measured: about -92 before and -40 after 15 meta-iterations
+    assert after > before + 10, (before, after)
