@@ -11,6 +11,7 @@ bench:
   iterations: 20              # iterations timed per round and side
   rounds: 5                   # alternating rounds; medians are reported
   inference_periods: 50       # periods of the LLIRL inference timing (0: skip it)
+  baseline_iterations: 10     # iterations of the Adaptive and MAML timings (0: skip them)
 
 progress: false
 

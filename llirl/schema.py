@@ -50,6 +50,7 @@ class RunSchema:
     policy: PolicySchema = field(default_factory=PolicySchema)
     progress: bool = True
     resume: bool = False
+    bench: Optional[dict[str, Any]] = None  # noqa: UP045  (the settings of pipelines.bench)
 
 
 @dataclass

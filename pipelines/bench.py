@@ -83,11 +83,34 @@ def project_iterations(cfg: DictConfig, n: int) -> float:
         return (time.perf_counter() - start) / n
 
 
-def llirl_inference(cfg: DictConfig, periods: int) -> list[float]:
-    """Seconds of LLIRL's period-start inference (exploration + EM) over ``periods`` periods."""
+def with_method(cfg: DictConfig, name: str, **settings) -> DictConfig:
+    """``cfg`` with the method group switched to ``conf/method/<name>.yaml`` plus ``settings``."""
     run_cfg = cfg.copy()
     OmegaConf.set_struct(run_cfg, False)
-    run_cfg.method = OmegaConf.load(Path(__file__).resolve().parents[1] / "conf/method/llirl.yaml")
+    node = OmegaConf.load(Path(__file__).resolve().parents[1] / f"conf/method/{name}.yaml")
+    node.pop("defaults", None)
+    run_cfg.method = OmegaConf.merge(node, settings)
+    return run_cfg
+
+
+def baseline_iterations(cfg: DictConfig, name: str, n: int) -> tuple[float, float]:
+    """Seconds per (policy iteration, pre-training iteration) of a baseline, over ``n`` each."""
+    run_cfg = with_method(cfg, name, pretrain_iterations=n, pretrain_cache=False)
+    run_cfg.schedule.num_periods = 1
+    run_cfg.schedule.tasks_file = None
+    run_cfg.train.iterations = n
+    with tempfile.TemporaryDirectory() as tmp:
+        run = build_run(run_cfg, tmp)
+        start = time.perf_counter()
+        summary = run.train()
+        total = time.perf_counter() - start
+    pretrain = float(summary["pretrain_wall_time_s"])
+    return (total - pretrain) / n, pretrain / n
+
+
+def llirl_inference(cfg: DictConfig, periods: int) -> list[float]:
+    """Seconds of LLIRL's period-start inference (exploration + EM) over ``periods`` periods."""
+    run_cfg = with_method(cfg, "llirl")
     run_cfg.schedule.num_periods = periods
     run_cfg.schedule.tasks_file = None
     run_cfg.train.iterations = 1
@@ -123,6 +146,15 @@ def main(cfg: DictConfig) -> float:
             f"LLIRL period-start inference over {periods} periods: median {1e3 * med:.0f} ms "
             f"({med / t_ours:.1f} policy iterations), max {1e3 * worst:.0f} ms "
             f"({worst / t_ours:.1f} policy iterations)"
+        )
+    n_base = int(cfg.bench.baseline_iterations)
+    if n_base:
+        adaptive, _ = baseline_iterations(cfg, "adaptive", n_base)
+        _, meta = baseline_iterations(cfg, "maml", n_base)
+        print(
+            f"Adaptive policy iteration {1e3 * adaptive:.0f} ms ({adaptive / t_ours:.1f} plain "
+            f"policy iterations); MAML meta-iteration "
+            f"{1e3 * meta:.0f} ms ({meta / t_ours:.1f} plain policy iterations)"
         )
     return ratio
 

@@ -67,3 +67,17 @@ def test_default_command_runs_llirl_with_full_sizes(tmp_path):
     assert summary["method"] == "llirl" and summary["env"] == "navigation/goal"
     assert summary["iterations"] == 100 and summary["episodes"] == 16
     assert summary["status"] == "complete" and len(summary["assignments"]) == 3
+
+
+def test_all_five_methods_in_one_sweep(tmp_path):
+    env = {**os.environ, "LLIRL_CACHE_DIR": str(tmp_path / "cache")}
+    proc = subprocess.run(
+        [sys.executable, "-m", "pipelines.lifelong", "-m", "method=llirl,ca,robust,adaptive,maml",
+         *TINY, "progress=false", f"hydra.sweep.dir={tmp_path}"],
+        cwd=ROOT, env=env, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    summaries = [json.loads((tmp_path / str(i) / "summary.json").read_text()) for i in range(5)]
+    assert [s["method"] for s in summaries] == ["llirl", "ca", "robust", "adaptive", "maml"]
+    assert all(s["status"] == "complete" for s in summaries)
+    assert all(s["pretrain_env_steps"] > 0 for s in summaries[2:])
