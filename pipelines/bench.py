@@ -88,6 +88,7 @@ def with_method(cfg: DictConfig, name: str, **settings) -> DictConfig:
     run_cfg = cfg.copy()
     OmegaConf.set_struct(run_cfg, False)
     node = OmegaConf.load(Path(__file__).resolve().parents[1] / f"conf/method/{name}.yaml")
+    assert isinstance(node, DictConfig)
     node.pop("defaults", None)
     run_cfg.method = OmegaConf.merge(node, settings)
     return run_cfg
