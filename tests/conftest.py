@@ -24,9 +24,20 @@ def compose_config(*overrides: str, config_name: str = "config") -> DictConfig:
         return compose(config_name=config_name, overrides=list(overrides))
 
 
-@pytest.fixture
-def tiny_cfg() -> DictConfig:
-    return compose_config(*TINY)
+def random_task_return(actor, seed: int) -> float:
+    """Mean return of ``actor`` over 3 x 64 episodes of navigation/goal, one random task each."""
+    from torchrl.envs import TransformedEnv
+
+    from llirl.collectors import EpisodeCollector, episode_returns
+    from llirl.envs import NavigationEnv
+    from llirl.transforms import TaskSchedule
+
+    base = NavigationEnv("goal", batch_size=64)
+    schedule = TaskSchedule(
+        sampler=base.task_sampler(), randomize=True, generator=torch.Generator().manual_seed(seed)
+    )
+    collector = EpisodeCollector(TransformedEnv(base, schedule), actor)
+    return float(torch.stack([episode_returns(collector.rollout()) for _ in range(3)]).mean())
 
 
 @pytest.fixture(autouse=True)

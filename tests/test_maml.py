@@ -5,14 +5,12 @@ from __future__ import annotations
 import copy
 
 import torch
-from torchrl.envs import TransformedEnv
 
-from llirl.collectors import EpisodeCollector, episode_returns
+from llirl.collectors import EpisodeCollector
 from llirl.envs import NavigationEnv
 from llirl.objectives import ReinforceLoss
 from llirl.trainer import build_run
-from llirl.transforms import TaskSchedule
-from tests.conftest import TINY, compose_config
+from tests.conftest import TINY, compose_config, random_task_return
 
 
 def tiny_maml(tmp_path, *extra):
@@ -74,14 +72,6 @@ def test_maml_end_to_end(tmp_path):
     assert 0 < summary["pretrain_env_steps"] <= 2 * 2 * 4 * 100
 
 
-def _random_task_return(actor, seed: int) -> float:
-    base = NavigationEnv("goal", batch_size=64)
-    schedule = TaskSchedule(sampler=base.task_sampler(), randomize=True,
-                            generator=torch.Generator().manual_seed(seed))  # fmt: skip
-    collector = EpisodeCollector(TransformedEnv(base, schedule), actor)
-    return float(torch.stack([episode_returns(collector.rollout()) for _ in range(3)]).mean())
-
-
 def test_meta_training_improves_the_return_on_random_tasks(tmp_path):
     cfg = compose_config(
         "method=maml", "method.pretrain_iterations=15", "method.meta_batch=8",
@@ -89,9 +79,9 @@ def test_meta_training_improves_the_return_on_random_tasks(tmp_path):
         f"method.pretrain_cache_dir={tmp_path / 'c'}",
     )  # fmt: skip
     run = build_run(cfg, tmp_path / "run")
-    before = _random_task_return(run.actor, seed=11)
+    before = random_task_return(run.actor, seed=11)
     run.train()
     run.actor.load_state_dict(run.method.universal)
-    after = _random_task_return(run.actor, seed=11)
+    after = random_task_return(run.actor, seed=11)
     # measured: about -92 before and -40 after 15 meta-iterations
     assert after > before + 10, (before, after)

@@ -4,13 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from torchrl.envs import TransformedEnv
 
-from llirl.collectors import EpisodeCollector, episode_returns
-from llirl.envs import NavigationEnv
 from llirl.trainer import build_run
-from llirl.transforms import TaskSchedule
-from tests.conftest import TINY, compose_config
+from tests.conftest import TINY, compose_config, random_task_return
 
 
 def robust(tmp_path, name, *extra):
@@ -49,22 +45,14 @@ def test_pretraining_leaves_the_evaluation_streams_alone(tmp_path):
     assert ca["tasks"] == rb["tasks"]
 
 
-def _random_task_return(actor, seed: int) -> float:
-    base = NavigationEnv("goal", batch_size=64)
-    schedule = TaskSchedule(sampler=base.task_sampler(), randomize=True,
-                            generator=torch.Generator().manual_seed(seed))  # fmt: skip
-    collector = EpisodeCollector(TransformedEnv(base, schedule), actor)
-    return float(torch.stack([episode_returns(collector.rollout()) for _ in range(3)]).mean())
-
-
 def test_pretraining_improves_the_return_on_random_tasks(tmp_path):
     cfg = compose_config("method=robust", "method.pretrain_iterations=40", "logger=none",
                          "schedule.num_periods=1", "train.iterations=1",
                          f"method.pretrain_cache_dir={tmp_path / 'cache'}")  # fmt: skip
     run = build_run(cfg, tmp_path / "run")
-    before = _random_task_return(run.actor, seed=11)
+    before = random_task_return(run.actor, seed=11)
     run.train()
     run.actor.load_state_dict(run.method.universal)
-    after = _random_task_return(run.actor, seed=11)
+    after = random_task_return(run.actor, seed=11)
     # measured: about -92 before and -68 after 40 iterations
     assert after > before + 10, (before, after)

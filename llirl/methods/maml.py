@@ -23,7 +23,11 @@ from llirl.envs.batched import BatchedTaskEnv
 from llirl.errors import NumericalError
 from llirl.methods.pretrained import PretrainedRestart
 from llirl.objectives.reinforce import reinforce_objective
-from llirl.policies.gaussian import _LOG_SQRT_2PI, GaussianMLPActor, diagonal_normal_log_prob
+from llirl.policies.gaussian import (
+    GaussianMLPActor,
+    diagonal_normal_log_prob,
+    sample_diagonal_normal,
+)
 
 if TYPE_CHECKING:
     from tensordict import TensorDictBase
@@ -56,9 +60,7 @@ class TaskBatchedPolicy:
         obs = observation.reshape(k, -1, observation.shape[-1])
         loc = self._loc(self._net, obs)  # [K, m, act]
         log_std = self.params["log_std"].unsqueeze(1).expand_as(loc)
-        noise = torch.randn(loc.shape, generator=self.generator, device=loc.device)
-        action = loc + noise * log_std.exp()
-        log_prob = (-0.5 * noise.pow(2) - log_std - _LOG_SQRT_2PI).sum(-1)
+        action, log_prob = sample_diagonal_normal(loc, log_std, self.generator)
         return action.reshape(observation.shape[0], -1), log_prob.reshape(-1)
 
 

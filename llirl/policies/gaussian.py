@@ -54,6 +54,20 @@ def diagonal_normal_log_prob(
     return (-0.5 * z.pow(2) - log_scale - _LOG_SQRT_2PI).sum(-1)
 
 
+def sample_diagonal_normal(
+    loc: torch.Tensor, log_std: torch.Tensor, generator: torch.Generator | None
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Draws ``loc + std * eps`` and its log-density (summed over the last dimension).
+
+    The log-density comes from the noise directly, which is exact and saves evaluating the
+    density of the drawn action.
+    """
+    noise = torch.randn(loc.shape, generator=generator, device=loc.device, dtype=loc.dtype)
+    action = loc + noise * log_std.exp()
+    log_prob = (-0.5 * noise.pow(2) - log_std - _LOG_SQRT_2PI).sum(-1)
+    return action, log_prob
+
+
 class GaussianMLPActor(TensorDictModuleBase):
     """A state-conditioned Gaussian policy: MLP mean, state-independent learned log-std.
 
@@ -111,11 +125,7 @@ class GaussianMLPActor(TensorDictModuleBase):
 
     def sample(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Draws actions for a batch of observations; returns ``(action, log_prob)``."""
-        loc = self.mean_net(observation)
-        noise = torch.randn(loc.shape, generator=self.generator, device=loc.device, dtype=loc.dtype)
-        action = loc + noise * self.log_std.exp()
-        log_prob = (-0.5 * noise.pow(2) - self.log_std - _LOG_SQRT_2PI).sum(-1)
-        return action, log_prob
+        return sample_diagonal_normal(self.mean_net(observation), self.log_std, self.generator)
 
     def log_prob(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """Log-probability of ``action`` given ``observation``, differentiable in the parameters."""
@@ -127,14 +137,10 @@ class GaussianMLPActor(TensorDictModuleBase):
         return Independent(Normal(loc, self.log_std.exp().expand_as(loc)), 1)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        observation = tensordict.get(self.observation_key)
-        loc = self.mean_net(observation)
-        scale = self.log_std.exp().expand_as(loc)
-        noise = torch.randn(loc.shape, generator=self.generator, device=loc.device, dtype=loc.dtype)
-        action = loc + noise * scale
-        log_prob = (-0.5 * noise.pow(2) - self.log_std - _LOG_SQRT_2PI).sum(-1)
+        loc = self.mean_net(tensordict.get(self.observation_key))
+        action, log_prob = sample_diagonal_normal(loc, self.log_std, self.generator)
         tensordict.set("loc", loc)
-        tensordict.set("scale", scale)
+        tensordict.set("scale", self.log_std.exp().expand_as(loc))
         tensordict.set(self.action_key, action)
         tensordict.set(self.log_prob_key, log_prob)
         return tensordict

@@ -17,7 +17,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torch import nn
 
-from llirl.policies.gaussian import _LOG_SQRT_2PI, diagonal_normal_log_prob
+from llirl.policies.gaussian import diagonal_normal_log_prob, sample_diagonal_normal
 
 
 class RecurrentGaussianActor(TensorDictModuleBase):
@@ -81,11 +81,7 @@ class RecurrentGaussianActor(TensorDictModuleBase):
         return self.head(out[:, -1]).reshape(*lead, self.act_dim)
 
     def sample(self, window: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        loc = self.loc(window)
-        noise = torch.randn(loc.shape, generator=self.generator, device=loc.device, dtype=loc.dtype)
-        action = loc + noise * self.log_std.exp()
-        log_prob = (-0.5 * noise.pow(2) - self.log_std - _LOG_SQRT_2PI).sum(-1)
-        return action, log_prob
+        return sample_diagonal_normal(self.loc(window), self.log_std, self.generator)
 
     def log_prob(self, window: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         return diagonal_normal_log_prob(action, self.loc(window), self.log_std)
