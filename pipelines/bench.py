@@ -7,9 +7,9 @@ task with the 2 x 200 Gaussian MLP policy, then one REINFORCE update (SGD, gradi
 The project's side is a real run built by :func:`llirl.trainer.build_run` (collector, ``Trainer``,
 hooks, logger, run files); the reference is a bare loop over tensors with no tensordict and no
 torchrl. Rounds alternate between the two so that machine noise hits both alike; the medians of
-the per-iteration times and their ratio are printed. Then the cost of LLIRL's period-start
-inference (exploration and EM) is timed over a run of ``bench.inference_periods`` periods and
-expressed in policy iterations.
+the per-iteration times and their ratio are printed. Then, in units of the project's (CA) policy
+iteration: the cost of LLIRL's period-start inference (exploration and EM) over a run of
+``bench.inference_periods`` periods, one Adaptive policy iteration and one MAML meta-iteration.
 """
 
 from __future__ import annotations
@@ -145,17 +145,17 @@ def main(cfg: DictConfig) -> float:
         med, worst = statistics.median(times), max(times)
         print(
             f"LLIRL period-start inference over {periods} periods: median {1e3 * med:.0f} ms "
-            f"({med / t_ours:.1f} policy iterations), max {1e3 * worst:.0f} ms "
-            f"({worst / t_ours:.1f} policy iterations)"
+            f"({med / t_ours:.1f} CA policy iterations), max {1e3 * worst:.0f} ms "
+            f"({worst / t_ours:.1f})"
         )
     n_base = int(cfg.bench.baseline_iterations)
     if n_base:
         adaptive, _ = baseline_iterations(cfg, "adaptive", n_base)
         _, meta = baseline_iterations(cfg, "maml", n_base)
         print(
-            f"Adaptive policy iteration {1e3 * adaptive:.0f} ms ({adaptive / t_ours:.1f} plain "
+            f"Adaptive policy iteration {1e3 * adaptive:.0f} ms ({adaptive / t_ours:.1f} CA "
             f"policy iterations); MAML meta-iteration "
-            f"{1e3 * meta:.0f} ms ({meta / t_ours:.1f} plain policy iterations)"
+            f"{1e3 * meta:.0f} ms ({meta / t_ours:.1f} CA policy iterations)"
         )
     return ratio
 
