@@ -120,9 +120,6 @@ class GaussianMLPActor(TensorDictModuleBase):
                 nn.init.zeros_(layer.bias)
         self.log_std.fill_(math.log(self.init_std))
 
-    def loc(self, observation: torch.Tensor) -> torch.Tensor:
-        return self.mean_net(observation)
-
     def sample(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Draws actions for a batch of observations; returns ``(action, log_prob)``."""
         return sample_diagonal_normal(self.mean_net(observation), self.log_std, self.generator)
