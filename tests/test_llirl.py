@@ -166,3 +166,11 @@ def test_hooks_on_a_stock_torchrl_trainer():
     assert not torch.equal(library.policies[0]["log_std"], initial["log_std"])
     assert all(torch.equal(library.policies[0][k], v) for k, v in actor.state_dict().items())
     assert state.env_steps > 3 * 2 * 16
+
+
+def test_method_model_overrides_the_env_model(tmp_path):
+    r = build_run(compose_config(*TINY, "method=llirl", *SMALL_MODELS, "method.model=g3"), tmp_path)
+    assert r.method.kind == "g3"
+    assert r.method.mixture.out_dim == 4 * (1 + 2)  # h * (reward + next state)
+    r2 = build_run(compose_config(*TINY, "method=llirl", *SMALL_MODELS), tmp_path / "b")
+    assert r2.method.kind == "g1" and r2.method.mixture.out_dim == 4

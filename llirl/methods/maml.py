@@ -156,10 +156,12 @@ class MAML(PretrainedRestart):
         return batch.reshape(self.meta_batch, -1, batch.shape[-1])
 
     def pretrain(self, run: LifelongRun, generator: torch.Generator) -> int:
-        from llirl.trainer.lifelong import instantiate_node
+        from llirl.trainer.lifelong import ENV_META_KEYS, instantiate_node
 
         m, k = int(run.cfg.train.episodes), self.meta_batch
-        env = instantiate_node(run.cfg.env, "env", batch_size=k * m, device=run.base_env.device)
+        env = instantiate_node(
+            run.cfg.env, "env", exclude=ENV_META_KEYS, batch_size=k * m, device=run.base_env.device
+        )
         assert isinstance(env, BatchedTaskEnv)
         sampler = env.task_sampler()
         collector = EpisodeCollector(env, run.actor)

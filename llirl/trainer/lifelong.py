@@ -44,19 +44,30 @@ from llirl.trainer.results import return_metrics, write_returns, write_summary
 from llirl.trainer.state import LifelongState
 from llirl.transforms.task_schedule import TaskSchedule
 
-#: Keys of a config node that describe it and are not constructor arguments.
-_META_KEYS = ("name", "model")
 
+def instantiate_node(
+    node: DictConfig, key: str, *, exclude: tuple[str, ...] = ("name",), **kwargs: Any
+) -> Any:
+    """``hydra.utils.instantiate`` on a config group node, leaving out its descriptive keys.
 
-def instantiate_node(node: DictConfig, key: str, **kwargs: Any) -> Any:
-    """``hydra.utils.instantiate`` on a config group node, leaving out its descriptive keys."""
+    Args:
+        node: the group's node (``cfg.env``, ``cfg.method``, ...).
+        key: its name, for error messages.
+        exclude: keys that describe the node rather than configure the object (``name``; for
+            an environment also ``model``, the environment-model form LLIRL reads).
+        **kwargs: constructor arguments filled in at build time (sizes, devices).
+    """
     container = OmegaConf.to_container(node, resolve=True)
     assert isinstance(container, dict)
     if not container.get("_target_"):
         raise ConfigError(key, "has no _target_ to build")
-    for meta in _META_KEYS:
+    for meta in exclude:
         container.pop(meta, None)
     return instantiate(container, **kwargs)
+
+
+#: Keys of an environment node that are not constructor arguments.
+ENV_META_KEYS = ("name", "model")
 
 
 @dataclass
@@ -279,7 +290,7 @@ def build_run(cfg: DictConfig, run_dir: str | Path) -> LifelongRun:
     generators |= {name: make_generator(seed, name, device) for name in ("policy", "explore")}
 
     m = int(cfg.train.episodes)
-    env = instantiate_node(cfg.env, "env", batch_size=m, device=device)
+    env = instantiate_node(cfg.env, "env", exclude=ENV_META_KEYS, batch_size=m, device=device)
     if not isinstance(env, BatchedTaskEnv):
         raise ConfigError("env", f"must build a BatchedTaskEnv, got {type(env).__name__}")
     tasks = _resolve_tasks(cfg, env, generators["tasks"])
