@@ -21,13 +21,18 @@ from tests.conftest import ROOT, compose_config
 
 RUN = ["schedule.num_periods=4", "train.iterations=12", "train.episodes=8", "progress=false",
        "seed=7"]  # fmt: skip
-METHOD = {"llirl": ["method=llirl", "method.model_hidden=[32,32]"], "ca": ["method=ca"]}
+METHOD = {
+    "llirl": ["method=llirl", "method.model_hidden=[32,32]"],
+    "ca": ["method=ca"],
+    "robust": ["method=robust"],  # its pre-trained policy is part of the checkpoint
+}
 
 
 def start(run_dir: Path, *extra: str) -> subprocess.Popen:
+    env = {**os.environ, "LLIRL_CACHE_DIR": str(run_dir.parent / "cache")}
     return subprocess.Popen(
         [sys.executable, "-m", "pipelines.lifelong", *RUN, *extra, f"hydra.run.dir={run_dir}"],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
 
 
@@ -60,7 +65,7 @@ def comparable(run_dir: Path) -> tuple[np.ndarray, dict]:
     return np.load(run_dir / "returns.npy"), summary
 
 
-@pytest.mark.parametrize("method", ["llirl", "ca"])
+@pytest.mark.parametrize("method", ["llirl", "ca", "robust"])
 def test_sigkill_anywhere_then_resume_is_bit_identical(tmp_path, method):
     ref = tmp_path / "ref"
     proc = start(ref, *METHOD[method])
