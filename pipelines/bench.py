@@ -69,18 +69,23 @@ def plain_iterations(cfg: DictConfig, n: int) -> float:
     return (time.perf_counter() - start) / n
 
 
-def project_iterations(cfg: DictConfig, n: int) -> float:
-    """Seconds per iteration of a one-period run of ``n`` iterations through the real loop."""
-    run_cfg = cfg.copy()
-    OmegaConf.set_struct(run_cfg, False)
+def timed_period(run_cfg: DictConfig, n: int) -> tuple[float, dict]:
+    """Runs one period of ``n`` iterations of ``run_cfg``; returns (seconds, summary)."""
     run_cfg.schedule.num_periods = 1
     run_cfg.schedule.tasks_file = None
     run_cfg.train.iterations = n
     with tempfile.TemporaryDirectory() as tmp:
         run = build_run(run_cfg, tmp)
         start = time.perf_counter()
-        run.train()
-        return (time.perf_counter() - start) / n
+        summary = run.train()
+        return time.perf_counter() - start, summary
+
+
+def project_iterations(cfg: DictConfig, n: int) -> float:
+    """Seconds per iteration of a one-period run of ``n`` iterations through the real loop."""
+    run_cfg = cfg.copy()
+    OmegaConf.set_struct(run_cfg, False)
+    return timed_period(run_cfg, n)[0] / n
 
 
 def with_method(cfg: DictConfig, name: str, **settings) -> DictConfig:
@@ -97,14 +102,7 @@ def with_method(cfg: DictConfig, name: str, **settings) -> DictConfig:
 def baseline_iterations(cfg: DictConfig, name: str, n: int) -> tuple[float, float]:
     """Seconds per (policy iteration, pre-training iteration) of a baseline, over ``n`` each."""
     run_cfg = with_method(cfg, name, pretrain_iterations=n, pretrain_cache=False)
-    run_cfg.schedule.num_periods = 1
-    run_cfg.schedule.tasks_file = None
-    run_cfg.train.iterations = n
-    with tempfile.TemporaryDirectory() as tmp:
-        run = build_run(run_cfg, tmp)
-        start = time.perf_counter()
-        summary = run.train()
-        total = time.perf_counter() - start
+    total, summary = timed_period(run_cfg, n)
     pretrain = float(summary["pretrain_wall_time_s"])
     return (total - pretrain) / n, pretrain / n
 
