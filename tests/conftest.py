@@ -24,6 +24,20 @@ def compose_config(*overrides: str, config_name: str = "config") -> DictConfig:
         return compose(config_name=config_name, overrides=list(overrides))
 
 
+def returns_before_and_after_pretraining(tmp_path: Path, *overrides: str) -> tuple[float, float]:
+    """Random-task return of the initial policy and of the pre-trained universal policy."""
+    from llirl.trainer import build_run
+
+    cache = f"method.pretrain_cache_dir={tmp_path / 'cache'}"
+    cfg = compose_config(*overrides, "logger=none", "schedule.num_periods=1", "train.iterations=1",
+                         cache)  # fmt: skip
+    run = build_run(cfg, tmp_path / "run")
+    before = random_task_return(run.actor, seed=11)
+    run.train()
+    run.actor.load_state_dict(run.method.universal)
+    return before, random_task_return(run.actor, seed=11)
+
+
 def random_task_return(actor, seed: int) -> float:
     """Mean return of ``actor`` over 3 x 64 episodes of navigation/goal, one random task each."""
     from torchrl.envs import TransformedEnv

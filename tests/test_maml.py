@@ -10,7 +10,7 @@ from llirl.collectors import EpisodeCollector
 from llirl.envs import NavigationEnv
 from llirl.objectives import ReinforceLoss
 from llirl.trainer import build_run
-from tests.conftest import TINY, compose_config, random_task_return
+from tests.conftest import TINY, compose_config, returns_before_and_after_pretraining
 
 
 def tiny_maml(tmp_path, *extra):
@@ -73,15 +73,9 @@ def test_maml_end_to_end(tmp_path):
 
 
 def test_meta_training_improves_the_return_on_random_tasks(tmp_path):
-    cfg = compose_config(
-        "method=maml", "method.pretrain_iterations=15", "method.meta_batch=8",
-        "method.outer_lr=0.01", "logger=none", "schedule.num_periods=1", "train.iterations=1",
-        f"method.pretrain_cache_dir={tmp_path / 'c'}",
+    before, after = returns_before_and_after_pretraining(
+        tmp_path, "method=maml", "method.pretrain_iterations=15", "method.meta_batch=8",
+        "method.outer_lr=0.01",
     )  # fmt: skip
-    run = build_run(cfg, tmp_path / "run")
-    before = random_task_return(run.actor, seed=11)
-    run.train()
-    run.actor.load_state_dict(run.method.universal)
-    after = random_task_return(run.actor, seed=11)
     # measured: about -92 before and -40 after 15 meta-iterations
     assert after > before + 10, (before, after)

@@ -6,7 +6,7 @@ import numpy as np
 import torch
 
 from llirl.trainer import build_run
-from tests.conftest import TINY, compose_config, random_task_return
+from tests.conftest import TINY, compose_config, returns_before_and_after_pretraining
 
 
 def robust(tmp_path, name, *extra):
@@ -46,13 +46,8 @@ def test_pretraining_leaves_the_evaluation_streams_alone(tmp_path):
 
 
 def test_pretraining_improves_the_return_on_random_tasks(tmp_path):
-    cfg = compose_config("method=robust", "method.pretrain_iterations=40", "logger=none",
-                         "schedule.num_periods=1", "train.iterations=1",
-                         f"method.pretrain_cache_dir={tmp_path / 'cache'}")  # fmt: skip
-    run = build_run(cfg, tmp_path / "run")
-    before = random_task_return(run.actor, seed=11)
-    run.train()
-    run.actor.load_state_dict(run.method.universal)
-    after = random_task_return(run.actor, seed=11)
+    before, after = returns_before_and_after_pretraining(
+        tmp_path, "method=robust", "method.pretrain_iterations=40"
+    )
     # measured: about -92 before and -68 after 40 iterations
     assert after > before + 10, (before, after)
