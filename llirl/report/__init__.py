@@ -1,0 +1,24 @@
+"""The report: tables and figures of the paper, built from run directories.
+
+``python -m pipelines.report 'runs=[multirun/2026-12-12/10-00-00]' out=reports/nav`` reads every
+run (``summary.json``, ``returns.npy``, ``config.yaml``) below the given directories and writes
+``table.md``/``.csv`` (returns beside the paper's Tables 2 and 4), ``clusters.md``/``.csv``
+(Table 3), learning curves with bootstrap bands, per-period returns, jumpstart and
+time-to-threshold bars, and LLIRL's cluster maps. The same pieces work from Python:
+
+    >>> from pathlib import Path
+    >>> from llirl.report import ReportSettings, build_report
+    >>> settings = ReportSettings(runs=(Path("multirun/x"),), out=Path("reports/x"))
+    >>> settings.bootstrap
+    1000
+
+Modules: :mod:`~llirl.report.runs` (reading runs), :mod:`~llirl.report.groups` (rows and their
+labels), :mod:`~llirl.report.stats` (standard errors, bootstrap), :mod:`~llirl.report.metrics`
+(per-row numbers), :mod:`~llirl.report.tables`, :mod:`~llirl.report.figures`,
+:mod:`~llirl.report.paper` (the published numbers) and :mod:`~llirl.report.build`.
+"""
+
+from llirl.report.build import Report, build_report
+from llirl.report.settings import FIGURE_FORMATS, ReportSettings
+
+__all__ = ["FIGURE_FORMATS", "Report", "ReportSettings", "build_report"]

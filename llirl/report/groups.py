@@ -1,0 +1,182 @@
+"""Grouping runs into table rows: one method (or variant of it) on one environment, over seeds.
+
+Runs of one method that differ in a setting (``method.zeta``, ``train.iterations``, ...) are
+different experiments, not seeds of one, so they get different rows, each labelled by the
+settings in which it differs (``llirl (zeta=0.5)``). The settings come from each run's
+``config.yaml``, plus the sizes ``summary.json`` records, so that runs without a saved
+configuration still separate by T and iterations.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import re
+from collections import defaultdict
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from llirl.report.paper import env_sort_key, method_sort_key
+from llirl.report.runs import Run
+
+log = logging.getLogger(__name__)
+
+#: Settings that do not change what a run computes (or that name the method or the environment,
+#: which the row and column already say); a key matches itself and everything below it.
+IGNORED_SETTINGS: tuple[str, ...] = (
+    "seed", "progress", "resume", "device", "threads", "logger", "env", "hydra", "method.name",
+    "method._target_", "method.pretrain_cache", "method.pretrain_cache_dir",
+)  # fmt: skip
+
+#: Sizes taken from ``summary.json``, which records what the run did even when ``config.yaml``
+#: says ``null`` (T from a tasks file) or is absent.
+SUMMARY_SETTINGS: dict[str, str] = {
+    "schedule.num_periods": "num_periods",
+    "train.iterations": "iterations",
+    "train.episodes": "episodes",
+}
+
+
+@dataclass(frozen=True)
+class RunGroup:
+    """The runs of one row and column: one method variant on one environment, sorted by seed.
+
+    Args:
+        label: the row's name (the method, plus the settings it differs in).
+        method: ``method.name`` of the runs.
+        env: the environment's name.
+        runs: the runs, one per seed.
+    """
+
+    label: str
+    method: str
+    env: str
+    runs: tuple[Run, ...]
+
+    @property
+    def seeds(self) -> list[int]:
+        return [r.seed for r in self.runs]
+
+
+def _ignored(key: str) -> bool:
+    return any(key == k or key.startswith(k + ".") for k in IGNORED_SETTINGS)
+
+
+def _flatten(node: Any, prefix: str, out: dict[str, Any]) -> None:
+    if isinstance(node, dict):
+        for key, value in node.items():
+            _flatten(value, f"{prefix}.{key}" if prefix else str(key), out)
+    else:
+        out[prefix] = node
+
+
+def run_settings(run: Run) -> dict[str, Any]:
+    """The settings that make a run the experiment it is, as dotted keys."""
+    flat: dict[str, Any] = {}
+    _flatten(run.config or {}, "", flat)
+    settings = {k: v for k, v in flat.items() if not _ignored(k)}
+    for key, summary_key in SUMMARY_SETTINGS.items():
+        if summary_key in run.summary:
+            settings[key] = run.summary[summary_key]
+    return settings
+
+
+def _hashable(value: Any) -> str:
+    return json.dumps(value, sort_keys=True, default=str)
+
+
+def _varying_keys(runs: Sequence[Run]) -> list[str]:
+    """Keys whose value differs between runs of one method on one same environment.
+
+    A key that is constant within every environment (a longer schedule on locomotion than on
+    navigation) names no variant, so it does not split rows.
+    """
+    by_env: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for run in runs:
+        by_env[run.env].append(run_settings(run))
+    varying: set[str] = set()
+    for settings in by_env.values():
+        keys = set().union(*settings)
+        for key in keys:
+            if len({_hashable(s.get(key)) for s in settings}) > 1:
+                varying.add(key)
+    return sorted(varying)
+
+
+def _format_value(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, list):
+        return "[" + ",".join(_format_value(v) for v in value) + "]"
+    return "null" if value is None else str(value)
+
+
+def _short_key(key: str) -> str:
+    return key.removeprefix("method.")
+
+
+def variant_label(run: Run, keys: Sequence[str]) -> str:
+    """``method (key=value, ...)`` over ``keys``, or the method's name when there are none."""
+    if not keys:
+        return run.method
+    settings = run_settings(run)
+    parts = [f"{_short_key(k)}={_format_value(settings.get(k))}" for k in keys]
+    return f"{run.method} ({', '.join(parts)})"
+
+
+def group_runs(runs: Iterable[Run]) -> list[RunGroup]:
+    """Groups runs into rows (method variants) and columns (environments).
+
+    Returns:
+        The groups, ordered by environment then method as the paper's tables are.
+    """
+    by_method: dict[str, list[Run]] = defaultdict(list)
+    for run in runs:
+        by_method[run.method].append(run)
+    cells: dict[tuple[str, str, str], list[Run]] = defaultdict(list)
+    for method, method_runs in by_method.items():
+        keys = _varying_keys(method_runs)
+        for run in method_runs:
+            cells[(run.env, method, variant_label(run, keys))].append(run)
+    groups = []
+    for (env, method, label), cell in cells.items():
+        cell.sort(key=lambda r: (r.seed, str(r.path)))
+        seeds = [r.seed for r in cell]
+        if len(set(seeds)) < len(seeds):
+            log.warning("%s on %s has several runs with the same seed: %s", label, env, seeds)
+        groups.append(RunGroup(label=label, method=method, env=env, runs=tuple(cell)))
+    groups.sort(key=lambda g: (env_sort_key(g.env), method_sort_key(g.method), g.label))
+    return groups
+
+
+def ordered_labels(groups: Iterable[RunGroup]) -> list[str]:
+    """Row labels in the paper's method order, each once."""
+    seen: dict[str, tuple[tuple[int, str], str]] = {}
+    for g in groups:
+        seen.setdefault(g.label, (method_sort_key(g.method), g.label))
+    return sorted(seen, key=lambda label: seen[label])
+
+
+def ordered_envs(groups: Iterable[RunGroup]) -> list[str]:
+    """Environment names in the paper's column order, each once."""
+    return sorted({g.env for g in groups}, key=env_sort_key)
+
+
+def slug(text: str) -> str:
+    """A file-name-safe form of a label or an environment name."""
+    return re.sub(r"[^A-Za-z0-9.=-]+", "_", text).strip("_")
+
+
+def run_names(groups: Iterable[RunGroup]) -> dict[str, tuple[RunGroup, Run]]:
+    """A unique, readable file-name stem for every run, ``<label>_<env leaf>_s<seed>``, with
+    the run and its group."""
+    names: dict[str, tuple[RunGroup, Run]] = {}
+    for group in groups:
+        for run in group.runs:
+            base = slug(f"{group.label}_{group.env.rsplit('/', 1)[-1]}_s{run.seed}")
+            name, n = base, 2
+            while name in names:
+                name, n = f"{base}_{n}", n + 1
+            names[name] = (group, run)
+    return names

@@ -1,0 +1,306 @@
+"""The report's tables, as Markdown for reading and CSV for further analysis.
+
+``table.md`` is laid out like the paper's Tables 2 and 4 (methods as rows, environments as
+columns, the published number beside each cell) followed by jumpstart / final return and
+time-to-threshold tables; ``table.csv`` holds the same numbers in long form, one line per method
+and environment, so that it loads into any data-frame library without reshaping.
+``clusters.md`` / ``clusters.csv`` correspond to the paper's Table 3.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from llirl.report.groups import ordered_labels
+from llirl.report.metrics import EnvResults, GroupStats
+from llirl.report.paper import (
+    AUTHOR_OUTPUTS,
+    env_title,
+    paper_num_clusters,
+    paper_return,
+    paper_table_name,
+)
+from llirl.report.stats import Estimate
+
+CITATION = "Wang, Chen and Dong (2021)"
+
+
+def _num(value: float | None, digits: int = 2) -> str:
+    return "" if value is None else f"{value:.{digits}f}"
+
+
+def _pm(estimate: Estimate | None, digits: int = 2) -> str:
+    if estimate is None:
+        return ""
+    return f"{estimate.value:.{digits}f} ± {estimate.se:.{digits}f}"
+
+
+def _markdown(header: Sequence[str], rows: Sequence[Sequence[str]], left: int = 1) -> str:
+    """A Markdown table; the first ``left`` columns (names) align left, numbers right."""
+    align = ["---"] * left + ["---:"] * (len(header) - left)
+    lines = [header, align, *rows]
+    return "\n".join("| " + " | ".join(cells) + " |" for cells in lines)
+
+
+def _all_stats(results: Sequence[EnvResults]) -> list[GroupStats]:
+    return [s for r in results for s in r.stats]
+
+
+def _labels(results: Sequence[EnvResults]) -> list[str]:
+    return ordered_labels(s.group for s in _all_stats(results))
+
+
+def _seed_note(results: Sequence[EnvResults]) -> str:
+    """Which seeds the cells hold, and so what the ± is taken over."""
+    seed_sets = {tuple(s.group.seeds) for s in _all_stats(results)}
+    if len(seed_sets) == 1:
+        (seeds,) = seed_sets
+        if len(seeds) == 1:
+            return (
+                f"Every cell is one run (seed {seeds[0]}): ± is the standard error over the "
+                "run's T per-period means (`se_return` of `summary.json`)."
+            )
+        return (
+            f"Every cell is the mean over seeds {', '.join(map(str, seeds))} of each run's "
+            "number; ± is the standard error over those seeds."
+        )
+    return (
+        "A cell of one run gives ± as the standard error over its T per-period means "
+        "(`se_return`); a cell of several seeds (marked with their number, `n=`) gives the mean "
+        "over seeds and ± the standard error over seeds."
+    )
+
+
+def _cell(estimate: Estimate | None, mark_seeds: bool, digits: int = 2) -> str:
+    text = _pm(estimate, digits)
+    if estimate is not None and mark_seeds and estimate.over == "seeds":
+        text += f" (n={estimate.n})"
+    return text
+
+
+def _varied_seeds(results: Sequence[EnvResults]) -> bool:
+    return len({tuple(s.group.seeds) for s in _all_stats(results)}) > 1
+
+
+def _wide_table(
+    results: Sequence[EnvResults],
+    columns: Sequence[tuple[str, Callable[[EnvResults, GroupStats | None, str], str]]],
+) -> str:
+    """A methods x environments table with ``columns`` (heading, cell) under each environment;
+    ``{env}`` in a heading stands for the environment's title."""
+    header = ["method"]
+    for r in results:
+        header += [name.format(env=env_title(r.env)) for name, _ in columns]
+    rows = []
+    for label in _labels(results):
+        row = [label]
+        for r in results:
+            stats = r.row(label)
+            row += [cell(r, stats, label) for _, cell in columns]
+        rows.append(row)
+    return _markdown(header, rows)
+
+
+def _mean_return_table(results: Sequence[EnvResults]) -> str:
+    mark = _varied_seeds(results)
+
+    def ours(r: EnvResults, s: GroupStats | None, label: str) -> str:
+        return _cell(s.mean_return if s else None, mark)
+
+    def paper(r: EnvResults, s: GroupStats | None, label: str) -> str:
+        return _num(paper_return(s.group.method, r.env)) if s else ""
+
+    return _wide_table(results, [("{env}", ours), ("paper", paper)])
+
+
+def _jumpstart_final_table(results: Sequence[EnvResults]) -> str:
+    mark = _varied_seeds(results)
+
+    def jumpstart(r: EnvResults, s: GroupStats | None, label: str) -> str:
+        return _cell(s.jumpstart if s else None, mark)
+
+    def final(r: EnvResults, s: GroupStats | None, label: str) -> str:
+        return _cell(s.final if s else None, mark)
+
+    return _wide_table(results, [("{env} jumpstart", jumpstart), ("{env} final", final)])
+
+
+def _time_table(results: Sequence[EnvResults]) -> str:
+    mark = _varied_seeds(results)
+
+    def time(r: EnvResults, s: GroupStats | None, label: str) -> str:
+        return _cell(r.time_to_threshold.get(label), mark, digits=1)
+
+    return _wide_table(results, [("{env}", time)])
+
+
+def _paper_note(results: Sequence[EnvResults]) -> str:
+    tables = sorted({t for r in results if (t := paper_table_name(r.env)) is not None})
+    envs = ", ".join(f"{env_title(r.env)} = `{r.env}`" for r in results)
+    text = f"Columns: {envs}."
+    if tables:
+        text += (
+            f" paper: {' and '.join(tables)} of {CITATION}, the average return over all "
+            "iterations of one run of T = 50 periods."
+        )
+    for env, outputs in AUTHOR_OUTPUTS.items():
+        if any(r.env == env for r in results):
+            shipped = ", ".join(f"{m} {v:.1f}" for m, v in outputs.items())
+            text += f" The authors' repository ships outputs for `{env}`; averaged: {shipped}."
+    return text
+
+
+def _threshold_note(results: Sequence[EnvResults]) -> str:
+    parts = [f"`{r.env}` {r.threshold.value:.2f} ({r.threshold.source})" for r in results]
+    iterations = sorted({run.iterations for s in _all_stats(results) for run in s.group.runs})
+    return (
+        "Mean over periods of the first iteration whose return reaches the threshold; a period "
+        f"that never reaches it counts as the run's number of iterations "
+        f"({', '.join(map(str, iterations))}). Thresholds: {'; '.join(parts)}."
+    )
+
+
+_RETURN_NOTE = "Mean undiscounted episode return over all iterations and periods (`mean_return`)."
+_JUMPSTART_NOTE = (
+    "Jumpstart: mean over periods of the first iteration's return (`jumpstart_return`); final: "
+    "of the last iteration's (`final_return`). ± as above; for one run it is taken over the "
+    "periods' first (last) iterations in `returns.npy`."
+)
+
+
+def results_markdown(results: Sequence[EnvResults]) -> str:
+    """``table.md``: mean return beside the paper's, jumpstart and final, time to threshold."""
+    sections = [
+        "## Mean return",
+        _mean_return_table(results),
+        f"{_RETURN_NOTE} {_seed_note(results)} {_paper_note(results)}",
+        "## Jumpstart and final return",
+        _jumpstart_final_table(results),
+        _JUMPSTART_NOTE,
+        "## Iterations to reach the threshold",
+        _time_table(results),
+        _threshold_note(results),
+    ]
+    return "\n\n".join(sections) + "\n"
+
+
+def _seeds_text(stats: GroupStats) -> str:
+    return ";".join(map(str, stats.group.seeds))
+
+
+def results_rows(results: Sequence[EnvResults]) -> list[dict[str, Any]]:
+    """``table.csv``: one row per method variant and environment."""
+    rows = []
+    for r in results:
+        for s in r.stats:
+            time = r.time_to_threshold[s.group.label]
+            rows.append(
+                {
+                    "method": s.group.label,
+                    "method_name": s.group.method,
+                    "env": r.env,
+                    "seeds": _seeds_text(s),
+                    "se_over": s.mean_return.over,
+                    "mean_return": s.mean_return.value,
+                    "se_return": s.mean_return.se,
+                    "jumpstart_return": s.jumpstart.value,
+                    "se_jumpstart_return": s.jumpstart.se,
+                    "final_return": s.final.value,
+                    "se_final_return": s.final.se,
+                    "threshold": r.threshold.value,
+                    "time_to_threshold": time.value,
+                    "se_time_to_threshold": time.se,
+                    "paper_return": paper_return(s.group.method, r.env),
+                    "paper_table": paper_table_name(r.env),
+                    "runs": ";".join(str(run.path) for run in s.group.runs),
+                }
+            )
+    return rows
+
+
+def _cluster_stats(results: Sequence[EnvResults]) -> list[tuple[EnvResults, GroupStats, float]]:
+    """Rows of the cluster table: methods with clusters, and CA as the one-cluster case."""
+    rows = []
+    for r in results:
+        env_rows = []
+        for s in r.stats:
+            if s.num_clusters is not None:
+                env_rows.append((r, s, sum(s.num_clusters) / len(s.num_clusters)))
+            elif s.group.method == "ca":
+                env_rows.append((r, s, 1.0))
+        rows += sorted(env_rows, key=lambda row: (row[2], row[1].group.label))
+    return rows
+
+
+def _clusters_text(stats: GroupStats) -> str:
+    counts = stats.num_clusters or [1]
+    if len(counts) == 1:
+        return str(counts[0])
+    return f"{sum(counts) / len(counts):g} ({', '.join(map(str, counts))})"
+
+
+def clusters_markdown(results: Sequence[EnvResults]) -> str:
+    """``clusters.md``: the number of clusters each run ended with, and its mean return."""
+    header = ["method", "environment", "seeds", "clusters L", "mean return", "paper L"]
+    rows = [
+        [s.group.label, env_title(r.env), ", ".join(map(str, s.group.seeds)), _clusters_text(s),
+         _pm(s.mean_return), str(paper_num_clusters(r.env) or "")]
+        for r, s, _ in _cluster_stats(results)
+    ]  # fmt: skip
+    if not rows:
+        return "## Clusters\n\nNo run with clusters (LLIRL) or CA in the report.\n"
+    note = (
+        "Clusters L: `num_clusters` of `summary.json` at the end of the run (mean over seeds, "
+        "then each seed's). CA keeps one policy throughout: the paper's L = 1 row of Table 3. "
+        f"Mean return ± as in `table.md`. paper L: the clusters LLIRL found in {CITATION} "
+        "(captions of Tables 2 and 4; Table 3 finds 4 to 6 clusters suffice on navigation)."
+    )
+    return "\n\n".join(["## Clusters", _markdown(header, rows, left=3), note]) + "\n"
+
+
+#: The columns of ``clusters.csv`` (written even when no row has clusters).
+CLUSTERS_COLUMNS: tuple[str, ...] = (
+    "method", "method_name", "env", "seeds", "num_clusters", "num_clusters_per_seed",
+    "mean_return", "se_return", "se_over", "paper_num_clusters",
+)  # fmt: skip
+
+
+def clusters_rows(results: Sequence[EnvResults]) -> list[dict[str, Any]]:
+    """``clusters.csv``: one row per method variant with clusters and environment."""
+    return [
+        {
+            "method": s.group.label,
+            "method_name": s.group.method,
+            "env": r.env,
+            "seeds": _seeds_text(s),
+            "num_clusters": mean,
+            "num_clusters_per_seed": ";".join(map(str, s.num_clusters or [1])),
+            "mean_return": s.mean_return.value,
+            "se_return": s.mean_return.se,
+            "se_over": s.mean_return.over,
+            "paper_num_clusters": paper_num_clusters(r.env),
+        }
+        for r, s, mean in _cluster_stats(results)
+    ]
+
+
+def csv_text(rows: Sequence[dict[str, Any]], columns: Sequence[str] | None = None) -> str:
+    """Rows as CSV text with ``\\n`` line ends, floats written in full (``repr``)."""
+    buf = io.StringIO()
+    fields = list(columns) if columns is not None else list(rows[0]) if rows else []
+    writer = csv.DictWriter(buf, fieldnames=fields, lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: "" if row.get(k) is None else row[k] for k in fields})
+    return buf.getvalue()
+
+
+def write_text(path: Path, text: str) -> Path:
+    """Writes ``text`` to ``path`` (UTF-8, ``\\n`` line ends) and returns the path."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text, encoding="utf-8", newline="\n")
+    return path

@@ -1,0 +1,282 @@
+"""The report pipeline on synthetic run directories with known numbers."""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from omegaconf import OmegaConf
+
+from llirl.errors import ConfigError
+from llirl.report import ReportSettings, build_report
+from llirl.report.stats import bootstrap_band, generator, iterations_to_threshold
+from tests.conftest import ROOT, compose_config
+
+#: Four periods of three iterations: period means -2, -4, 0, -6; mean -3; se sqrt(20/3)/2.
+RETURNS = np.array([[-3.0, -2.0, -1.0], [-5.0, -4.0, -3.0], [-1.0, 0.0, 1.0], [-7.0, -6.0, -5.0]])
+SE = float(np.sqrt(20 / 3) / 2)  # 1.29
+GOALS = [[0.4, 0.4], [-0.4, -0.4], [0.41, 0.39], [-0.3, 0.2]]
+
+FAST = ["bootstrap=200", "formats=[png]"]
+
+
+def make_run(
+    root: Path,
+    name: str,
+    *,
+    method: str = "ca",
+    env: str = "navigation/goal",
+    seed: int = 0,
+    returns: np.ndarray = RETURNS,
+    status: str = "complete",
+    num_clusters: int | None = None,
+    assignments: list[int] | None = None,
+    method_settings: dict[str, Any] | None = None,
+) -> Path:
+    """A run directory as ``pipelines.lifelong`` writes it (DESIGN.md's contract)."""
+    run_dir = root / name
+    run_dir.mkdir(parents=True)
+    np.save(run_dir / "returns.npy", returns)
+    done = returns[np.isfinite(returns).all(axis=1)]  # the summary describes finished periods
+    per_period = done.mean(axis=1)
+    summary = {
+        "method": method, "env": env, "seed": seed, "num_periods": returns.shape[0],
+        "iterations": returns.shape[1], "episodes": 4, "mean_return": float(done.mean()),
+        "se_return": float(per_period.std(ddof=1) / np.sqrt(per_period.shape[0])),
+        "jumpstart_return": float(done[:, 0].mean()),
+        "final_return": float(done[:, -1].mean()), "num_clusters": num_clusters,
+        "assignments": assignments, "tasks": GOALS[: returns.shape[0]], "env_steps": 100,
+        "wall_time_s": 1.0, "status": status,
+    }  # fmt: skip
+    (run_dir / "summary.json").write_text(json.dumps(summary))
+    config = {
+        "env": {"name": env, "horizon": 100},
+        "method": {"name": method, **(method_settings or {})},
+        "seed": seed,
+        "schedule": {"num_periods": None, "tasks_file": None},
+        "train": {"iterations": returns.shape[1], "episodes": 4},
+    }
+    OmegaConf.save(OmegaConf.create(config), run_dir / "config.yaml")
+    return run_dir
+
+
+def report(tmp_path: Path, *overrides: str, out: str = "out") -> tuple[Path, Any]:
+    """Builds the report of ``tmp_path / 'runs'`` from the real ``conf/report.yaml``."""
+    cfg = compose_config(
+        f"runs={tmp_path / 'runs'}", f"out={tmp_path / out}", *FAST, *overrides,
+        config_name="report",
+    )  # fmt: skip
+    return tmp_path / out, build_report(ReportSettings.from_config(cfg))
+
+
+def read_csv(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def row_of(table: str, label: str) -> list[str]:
+    """The cells of the first Markdown table row named ``label``."""
+    for line in table.splitlines():
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        if cells[0] == label:
+            return cells
+    raise AssertionError(f"no row {label!r} in\n{table}")
+
+
+def test_table_has_known_means_se_and_the_paper_numbers(tmp_path):
+    make_run(tmp_path / "runs", "ca")
+    make_run(tmp_path / "runs", "llirl", method="llirl", returns=RETURNS + 1.0, num_clusters=2,
+             assignments=[1, 2, 1, 2])  # fmt: skip
+    out, built = report(tmp_path)
+    table = (out / "table.md").read_text()
+    assert table == built.table
+    assert row_of(table, "ca")[1:3] == [f"-3.00 ± {SE:.2f}", "-33.82"]
+    assert row_of(table, "llirl")[1:3] == [f"-2.00 ± {SE:.2f}", "-11.36"]
+    assert "over the run's T per-period means" in table  # one seed: se over periods
+    rows = {r["method"]: r for r in read_csv(out / "table.csv")}
+    ca = rows["ca"]
+    assert float(ca["mean_return"]) == pytest.approx(-3.0)
+    assert float(ca["se_return"]) == pytest.approx(SE)
+    assert float(ca["jumpstart_return"]) == pytest.approx(-4.0)
+    assert float(ca["final_return"]) == pytest.approx(-2.0)
+    assert ca["se_over"] == "periods" and float(ca["paper_return"]) == -33.82
+    # llirl's default threshold is CA's final return (-2): periods reach it at 2, never (3), 1, 3.
+    assert float(ca["threshold"]) == pytest.approx(-2.0)
+    assert float(rows["llirl"]["time_to_threshold"]) == pytest.approx((1 + 3 + 1 + 3) / 4)
+
+
+def test_several_seeds_average_and_take_the_error_over_seeds(tmp_path):
+    for seed, shift in enumerate((0.0, -2.0, -4.0)):
+        make_run(tmp_path / "runs", f"ca_{seed}", seed=seed, returns=RETURNS + shift)
+    out, _ = report(tmp_path)
+    expected_se = np.std([-3.0, -5.0, -7.0], ddof=1) / np.sqrt(3)
+    assert row_of((out / "table.md").read_text(), "ca")[1] == f"-5.00 ± {expected_se:.2f}"
+    (row,) = read_csv(out / "table.csv")
+    assert row["seeds"] == "0;1;2" and row["se_over"] == "seeds"
+    assert float(row["se_return"]) == pytest.approx(expected_se)
+
+
+def test_cluster_table_counts_and_labels_variants_by_setting(tmp_path):
+    runs = tmp_path / "runs"
+    for zeta, counts in ((0.5, (3, 5)), (2.0, (7, 7))):
+        settings = {"zeta": zeta, "window": 4}
+        for seed, count in enumerate(counts):
+            make_run(runs, f"z{zeta}_s{seed}", method="llirl", seed=seed, num_clusters=count,
+                     assignments=[1, 2, 1, 2], method_settings=settings)  # fmt: skip
+    make_run(runs, "ca", method_settings={})
+    out, built = report(tmp_path)
+    rows = {r["method"]: r for r in read_csv(out / "clusters.csv")}
+    assert set(rows) == {"ca", "llirl (zeta=0.5)", "llirl (zeta=2)"}
+    assert float(rows["llirl (zeta=0.5)"]["num_clusters"]) == 4.0
+    assert rows["llirl (zeta=0.5)"]["num_clusters_per_seed"] == "3;5"
+    assert rows["llirl (zeta=2)"]["num_clusters_per_seed"] == "7;7"
+    assert rows["ca"]["num_clusters"] == "1.0"
+    assert rows["llirl (zeta=2)"]["paper_num_clusters"] == "6"
+    assert row_of(built.clusters, "llirl (zeta=0.5)")[3] == "4 (3, 5)"
+
+
+def test_bootstrap_bands_are_reproducible_with_a_seed():
+    rng = np.random.default_rng(5)
+    curves = [rng.normal(size=(20, 6)), rng.normal(size=(15, 6))]
+    first = bootstrap_band(curves, generator(0, "navigation/goal", "ca"), resamples=300)
+    again = bootstrap_band(curves, generator(0, "navigation/goal", "ca"), resamples=300)
+    other = bootstrap_band(curves, generator(1, "navigation/goal", "ca"), resamples=300)
+    assert np.array_equal(first.low, again.low) and np.array_equal(first.high, again.high)
+    assert not np.array_equal(first.low, other.low)
+    assert np.allclose(first.mean, np.mean([c.mean(axis=0) for c in curves], axis=0))
+    assert (first.low < first.mean).all() and (first.mean < first.high).all()
+    flat = bootstrap_band([np.ones((5, 3))], generator(0), resamples=50)
+    assert np.array_equal(flat.low, flat.high)
+
+
+def test_report_bands_follow_the_seed_setting(tmp_path):
+    noisy = RETURNS + np.random.default_rng(0).normal(size=RETURNS.shape)
+    make_run(tmp_path / "runs", "ca", returns=noisy)
+    out_a, _ = report(tmp_path, "seed=3", out="a")
+    out_b, _ = report(tmp_path, "seed=3", out="b")
+    out_c, _ = report(tmp_path, "seed=4", out="c")
+    curves = "curves_navigation_goal.csv"
+    assert (out_a / curves).read_bytes() == (out_b / curves).read_bytes()
+    assert (out_a / curves).read_bytes() != (out_c / curves).read_bytes()
+
+
+def test_figures_in_both_formats_byte_identical_across_invocations(tmp_path):
+    runs = tmp_path / "runs"
+    make_run(runs, "ca")
+    make_run(runs, "llirl", method="llirl", num_clusters=2, assignments=[1, 2, 1, 2])
+    make_run(runs, "maml_puddle", method="maml", env="navigation/puddle")
+    overrides = ("cluster_periods=[2,4,9]", "formats=[png,svg]")
+    out_a, built = report(tmp_path, *overrides, out="a")
+    out_b, _ = report(tmp_path, *overrides, out="b")
+    names = sorted(p.name for p in out_a.iterdir())
+    assert names == sorted(p.name for p in out_b.iterdir())
+    for name in names:
+        assert (out_a / name).read_bytes() == (out_b / name).read_bytes(), name
+    stems = [f"{kind}_{env}" for kind in ("curves", "periods", "jumpstart", "time_to_threshold")
+             for env in ("navigation_goal", "navigation_puddle")]  # fmt: skip
+    stems.append("clusters_map_llirl_goal_s0")  # LLIRL on Type I only
+    for stem in stems:
+        assert (out_a / f"{stem}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert b"<svg" in (out_a / f"{stem}.svg").read_bytes()
+    assert not any("clusters_map_ca" in n or "maml" in n for n in names if "map" in n)
+    assert b"<dc:date>" not in (out_a / "curves_navigation_goal.svg").read_bytes()
+    assert {p.name for p in built.files} == set(names)
+
+
+def test_one_directory_without_brackets_and_a_multirun_tree(tmp_path):
+    make_run(tmp_path / "runs" / "2026-12-12" / "10-00-00", "0")
+    make_run(tmp_path / "runs" / "2026-12-12" / "10-00-00", "1", seed=1)
+    single = make_run(tmp_path / "other", "run")
+    out, built = report(tmp_path)  # runs=<dir>: one string, searched recursively
+    assert built.num_runs == 2
+    cfg = compose_config(f"runs=[{tmp_path / 'runs'},{single}]", f"out={out}",
+                         "formats=[png]", *FAST, config_name="report")  # fmt: skip
+    assert build_report(ReportSettings.from_config(cfg)).num_runs == 3
+
+
+@pytest.mark.parametrize(
+    ("override", "key"),
+    [
+        ("formats=[png,gif]", "formats"),
+        ("bootstrap=0", "bootstrap"),
+        ("confidence=1.5", "confidence"),
+        ("threshold=high", "threshold"),
+        ("cluster_periods=[0]", "cluster_periods"),
+        ("seed=-1", "seed"),
+    ],
+)
+def test_bad_settings_name_the_setting(tmp_path, override, key):
+    make_run(tmp_path / "runs", "ca")
+    with pytest.raises(ConfigError) as err:
+        report(tmp_path, override)
+    assert err.value.key == key
+    assert not (tmp_path / "out").exists()
+
+
+def test_bad_directories_name_runs(tmp_path):
+    (tmp_path / "runs").mkdir()
+    with pytest.raises(ConfigError, match="no run directory") as err:
+        report(tmp_path)
+    assert err.value.key == "runs"
+    cfg = compose_config(f"runs={tmp_path / 'nope'}", config_name="report")
+    with pytest.raises(ConfigError, match="does not exist"):
+        build_report(ReportSettings.from_config(cfg))
+    with pytest.raises(ConfigError, match="runs: missing"):
+        ReportSettings.from_config(compose_config(config_name="report"))
+    make_run(tmp_path / "runs", "broken")
+    (tmp_path / "runs" / "broken" / "summary.json").write_text('{"method": "ca"}')
+    with pytest.raises(ConfigError, match="lacks env"):
+        report(tmp_path)
+    assert not (tmp_path / "out").exists()
+
+
+def test_incomplete_runs_are_skipped_unless_asked_for(tmp_path, caplog):
+    runs = tmp_path / "runs"
+    make_run(runs, "ca")
+    partial = RETURNS.copy()
+    partial[2:] = np.nan  # two of four periods finished
+    make_run(runs, "maml", method="maml", returns=partial, status="interrupted")
+    with caplog.at_level(logging.WARNING, logger="llirl.report"):
+        _, built = report(tmp_path, out="a")
+    assert built.num_runs == 1 and "status 'interrupted'" in caplog.text
+    out, built = report(tmp_path, "include_incomplete=true", out="b")
+    maml = next(r for r in read_csv(out / "table.csv") if r["method"] == "maml")
+    assert built.num_runs == 2 and float(maml["mean_return"]) == pytest.approx(partial[:2].mean())
+    (runs / "ca" / "summary.json").unlink()
+    with pytest.raises(ConfigError, match="include_incomplete=true"):
+        report(tmp_path, out="c")
+
+
+def test_iterations_to_threshold_counts_never_as_iterations(tmp_path):
+    assert iterations_to_threshold(RETURNS, -2.5).tolist() == [2, 3, 1, 3]
+    make_run(tmp_path / "runs", "ca")
+    out, _ = report(tmp_path, "threshold={navigation/goal:-2.5}")
+    (row,) = read_csv(out / "table.csv")
+    assert float(row["threshold"]) == -2.5 and float(row["time_to_threshold"]) == 2.25
+    with pytest.raises(ConfigError, match="navigation/gaol") as err:
+        report(tmp_path, "threshold={navigation/gaol:-2.5}", out="typo")
+    assert err.value.key == "threshold"
+
+
+def test_command_line_writes_only_the_report(tmp_path):
+    make_run(tmp_path / "runs", "ca")
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "HYDRA_FULL_ERROR": "0"}
+    command = [sys.executable, "-m", "pipelines.report", "runs=[runs]", "out=rep", "bootstrap=50"]
+    proc = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True,
+                          timeout=120)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "| ca |" in proc.stdout and "-33.82" in proc.stdout
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rep", "runs"]  # no Hydra folders
+    assert (tmp_path / "rep" / "curves_navigation_goal.svg").is_file()
+    bad = [sys.executable, "-m", "pipelines.report", "runs=missing", "out=bad"]
+    proc = subprocess.run(bad, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "runs: missing does not exist" in proc.stderr
+    assert not (tmp_path / "bad").exists()
