@@ -12,6 +12,9 @@ bench:
   rounds: 5                   # alternating rounds; medians are reported
   inference_periods: 50       # periods of the LLIRL inference timing (0: skip it)
   baseline_iterations: 10     # iterations of the Adaptive and MAML timings (0: skip them)
+  locomotion: [hopper, halfcheetah, ant]   # robots of the MuJoCo timings ([]: skip them)
+  locomotion_rounds: 10       # episodes (100 control steps of m rows) per robot and side
+  ppo_iterations: 5           # PPO iterations timed per robot
 
 progress: false
 

@@ -1,10 +1,11 @@
 # One lifelong run: `python -m pipelines.lifelong [overrides]`. Every key can be overridden.
 defaults:
   - run_schema              # typed schema of the keys below (llirl/schema.py)
-  - env: navigation/goal      # the dynamic environment (navigation/goal|puddle|both)
   - method: llirl             # how policies are chosen and kept across periods (llirl|ca|...)
   - learner: reinforce        # the policy-gradient learner inside each period
-  - logger: csv               # where per-iteration metrics go (csv|none)
+  - env: navigation/goal      # the dynamic environment (navigation/goal|puddle|both, locomotion/...);
+                              # after learner, so that a locomotion env can make ppo the default
+  - logger: csv               # where the metrics go (csv|tensorboard|wandb|none)
   - _self_
 
 seed: 0                       # seeds every random stream of the run

@@ -81,6 +81,8 @@ def validate_run_config(cfg: DictConfig) -> None:
         "> 0 (or null for no clipping)",
         optional=True,
     )
+    _validate_learner(cfg)
+    _validate_env(cfg)
     check_range(cfg, "policy.init_std", lambda v: v > 0, "> 0")
     hidden = _get(cfg, "policy.hidden")
     if not OmegaConf.is_list(hidden) or not all(
@@ -99,6 +101,43 @@ def validate_run_config(cfg: DictConfig) -> None:
     tasks_file = _get(cfg, "schedule.tasks_file", None)
     if tasks_file is not None and not isinstance(tasks_file, str):
         raise ConfigError("schedule.tasks_file", f"must be a path or null, got {tasks_file!r}")
+
+
+def _validate_learner(cfg: DictConfig) -> None:
+    """The PPO learner's settings (the keys a learner config has)."""
+    learner = _get(cfg, "learner")
+    if "epochs" in learner:
+        check_range(cfg, "learner.epochs", lambda v: v >= 1, ">= 1", integer=True)
+    if "clip_epsilon" in _get(cfg, "learner.loss"):
+        check_range(cfg, "learner.loss.clip_epsilon", lambda v: 0 < v < 1, "in (0, 1)")
+    if "entropy_coeff" in _get(cfg, "learner.loss"):
+        check_range(cfg, "learner.loss.entropy_coeff", lambda v: v >= 0, ">= 0")
+    if _get(cfg, "learner.advantage", None) is not None:
+        check_range(cfg, "learner.advantage.gamma", lambda v: 0 < v <= 1, "in (0, 1]")
+        check_range(cfg, "learner.advantage.lmbda", lambda v: 0 <= v <= 1, "in [0, 1]")
+        check_range(cfg, "learner.advantage.reg_coeff", lambda v: v >= 0, ">= 0")
+
+
+def _validate_env(cfg: DictConfig) -> None:
+    """The environment settings beyond the horizon (the keys an env config has)."""
+    env = _get(cfg, "env")
+    if "explore_episodes" in env:
+        check_range(cfg, "env.explore_episodes", lambda v: v >= 1, ">= 1", integer=True)
+    if _get(cfg, "env.velocity_range", None) is not None:
+        rng = _get(cfg, "env.velocity_range")
+        ok = OmegaConf.is_list(rng) and len(rng) == 2
+        values = list(rng) if ok else []
+        if (
+            not ok
+            or not all(
+                isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+                for v in values
+            )
+            or not values[1] > values[0]
+        ):
+            raise ConfigError(
+                "env.velocity_range", f"must be [low, high] with finite low < high, got {rng!r}"
+            )
 
 
 def _validate_device(cfg: DictConfig) -> None:
@@ -135,7 +174,7 @@ _METHOD_RANGES: dict[str, tuple[Callable[[float], bool], str, bool]] = {
     "em_tol": (lambda v: v >= 0, ">= 0", False),
     "candidate_fit_epochs": (lambda v: v >= 0, ">= 0", True),
     "holdout": (lambda v: 0 <= v < 1, "in [0, 1)", False),
-    "explore_episodes": (lambda v: v >= 1, ">= 1", True),
+    "explore_episodes": (lambda v: v >= 1, ">= 1 (or null for the env's default)", True),
     "pretrain_iterations": (lambda v: v >= 1, ">= 1", True),
     "history": (lambda v: v >= 1, ">= 1", True),
     "embed": (lambda v: v >= 1, ">= 1", True),
@@ -160,6 +199,8 @@ def _validate_method(cfg: DictConfig) -> None:
         if name in method:
             key = f"method.{name}"
             if name == "zeta" and _get(cfg, key) == math.inf:
+                continue
+            if name == "explore_episodes" and _get(cfg, key) is None:
                 continue
             check_range(cfg, key, test, allowed_range, integer=integer)
     for name, choices in _METHOD_CHOICES.items():
@@ -195,8 +236,9 @@ def resolve_num_periods(cfg: DictConfig, file_rows: int | None) -> int:
     return int(requested)
 
 
-#: The config groups whose option names are checked before Hydra composes.
-CHOICE_GROUPS = ("env", "method", "learner", "logger")
+#: The config groups whose option names are checked before Hydra composes (``experiment``: the
+#: presets of ``conf/experiment/``, chosen with ``+experiment=<name>``).
+CHOICE_GROUPS = ("env", "method", "learner", "logger", "experiment")
 
 
 def group_options(conf_dir: str | Path, group: str) -> list[str]:

@@ -60,6 +60,31 @@ class NavigationEnvSchema:
     variant: str = MISSING
     horizon: int = 100
     model: str = MISSING
+    explore_episodes: int = 1
+
+
+@dataclass
+class LocomotionEnvSchema:
+    _target_: str = "llirl.envs.LocomotionEnv"
+    name: str = MISSING
+    robot: str = MISSING
+    horizon: int = 100
+    velocity_range: Optional[list[float]] = None  # noqa: UP045
+    model: str = "g1"
+    explore_episodes: int = 3
+
+
+@dataclass
+class DMControlEnvSchema:
+    _target_: str = "llirl.envs.DMControlVelocityEnv"
+    name: str = MISSING
+    domain: str = MISSING
+    horizon: int = 100
+    velocity_range: list[float] = MISSING
+    alive_bonus: float = 0.0
+    velocity_coef: float = 1.0
+    model: str = "g1"
+    explore_episodes: int = 3
 
 
 @dataclass
@@ -89,7 +114,7 @@ class LLIRLSchema:
     candidate_init: str = "random"
     candidate_fit_epochs: int = 1
     holdout: float = 0.5
-    explore_episodes: int = 1
+    explore_episodes: Optional[int] = None  # noqa: UP045
     new_policy_init: str = "from_best"
     keep_optimizer_state: bool = True
 
@@ -147,24 +172,81 @@ class ReinforceSchema:
 
 
 @dataclass
+class PPOLossSchema:
+    _target_: str = "llirl.objectives.MaskedPPOLoss"
+    clip_epsilon: float = 0.2
+    entropy_coeff: float = 0.0
+
+
+@dataclass
+class AdvantageSchema:
+    _target_: str = "llirl.objectives.LinearBaselineAdvantage"
+    gamma: float = 0.99
+    lmbda: float = 1.0
+    reg_coeff: float = 1e-5
+    normalize: bool = True
+
+
+@dataclass
+class AdamSchema:
+    _target_: str = "torch.optim.Adam"
+    lr: float = 1e-3
+
+
+@dataclass
+class PPOSchema:
+    name: str = "ppo"
+    gamma: float = 0.99
+    epochs: int = 5
+    max_grad_norm: Optional[float] = None  # noqa: UP045
+    loss: PPOLossSchema = field(default_factory=PPOLossSchema)
+    advantage: AdvantageSchema = field(default_factory=AdvantageSchema)
+    optimizer: AdamSchema = field(default_factory=AdamSchema)
+
+
+@dataclass
 class LoggerSchema:
     _target_: Optional[str] = None  # noqa: UP045
     exp_name: str = "logs"
 
 
+@dataclass
+class TensorboardLoggerSchema(LoggerSchema):
+    _target_: Optional[str] = "torchrl.record.loggers.TensorboardLogger"  # noqa: UP045
+
+
+@dataclass
+class WandbLoggerSchema(LoggerSchema):
+    _target_: Optional[str] = "torchrl.record.loggers.WandbLogger"  # noqa: UP045
+    offline: bool = True
+    project: str = "llirl"
+    entity: Optional[str] = None  # noqa: UP045
+    group: Optional[str] = None  # noqa: UP045
+    tags: list[str] = field(default_factory=list)
+    id: Optional[str] = None  # noqa: UP045
+    log_env_packages: bool = False
+    settings: dict[str, Any] = field(default_factory=dict)
+
+
 def register_schemas() -> None:
     """Stores the schemas: ``run_schema``, ``env/navigation_schema``, ``method/ca_schema``,
-    ``method/llirl_schema``, ``learner/reinforce_schema``, ``logger/logger_schema``."""
+    ``method/llirl_schema``, ``learner/reinforce_schema``, ``logger/logger_schema``,
+    ``logger/tensorboard_schema``, ``logger/wandb_schema``."""
     cs = ConfigStore.instance()
     cs.store(name="run_schema", node=RunSchema)
     cs.store(group="env", name="navigation_schema", node=NavigationEnvSchema)
+    cs.store(group="env", name="locomotion_schema", node=LocomotionEnvSchema)
+    cs.store(group="env", name="dmc_schema", node=DMControlEnvSchema)
     cs.store(group="method", name="ca_schema", node=CASchema)
     cs.store(group="method", name="llirl_schema", node=LLIRLSchema)
     cs.store(group="method", name="robust_schema", node=RobustSchema)
     cs.store(group="method", name="adaptive_schema", node=AdaptiveSchema)
     cs.store(group="method", name="maml_schema", node=MAMLSchema)
     cs.store(group="learner", name="reinforce_schema", node=ReinforceSchema)
+    cs.store(group="learner", name="ppo_schema", node=PPOSchema)
     cs.store(group="logger", name="logger_schema", node=LoggerSchema)
+    cs.store(group="logger", name="tensorboard_schema", node=TensorboardLoggerSchema)
+    cs.store(group="logger", name="wandb_schema", node=WandbLoggerSchema)
 
 
 register_schemas()

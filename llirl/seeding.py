@@ -13,7 +13,7 @@ import numpy as np
 import torch
 
 #: The purposes that own a generator; the order fixes the derived seeds, so only append.
-STREAMS = ("tasks", "policy", "explore", "randomize", "pretrain", "models", "library")
+STREAMS = ("tasks", "policy", "explore", "randomize", "pretrain", "models", "library", "env")
 
 
 def derive_seed(seed: int, stream: str) -> int:

@@ -10,6 +10,12 @@ torchrl. Rounds alternate between the two so that machine noise hits both alike;
 the per-iteration times and their ratio are printed. Then, in units of the project's (CA) policy
 iteration: the cost of LLIRL's period-start inference (exploration and EM) over a run of
 ``bench.inference_periods`` periods, one Adaptive policy iteration and one MAML meta-iteration.
+
+For each robot of ``bench.locomotion``: control steps per second of the batched
+:class:`~llirl.envs.LocomotionEnv` at ``m`` rows against a plain loop of ``mujoco.mj_step`` over
+``m`` ``MjData`` doing the same control steps (same states, controls and rows; the physics' own
+cost), and the time of one PPO policy iteration (``m`` episodes of ``H`` steps plus the update)
+through the real loop.
 """
 
 from __future__ import annotations
@@ -24,6 +30,7 @@ import hydra
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from llirl.envs.locomotion import ROBOTS, LocomotionEnv, Robot
 from llirl.envs.navigation import navigation_step
 from llirl.policies.gaussian import GaussianMLPActor
 from llirl.trainer import build_run
@@ -119,6 +126,69 @@ def llirl_inference(cfg: DictConfig, periods: int) -> list[float]:
         return [json.loads(line)["inference_s"] for line in lines]
 
 
+def locomotion_rates(robot: Robot, m: int, horizon: int, rounds: int) -> tuple[float, float]:
+    """Control steps per second (batched env, plain ``mj_step`` loop) over ``rounds`` episodes.
+
+    Each round resets the batched environment, runs ``horizon`` control steps with fixed random
+    actions, and records which rows were still running at each step; the plain loop then repeats
+    exactly those (row, step) pairs from the same initial states with the same controls.
+    """
+    import mujoco
+
+    env = LocomotionEnv(robot, batch_size=m, horizon=horizon)
+    env.set_generator(torch.Generator().manual_seed(0))
+    g = torch.Generator().manual_seed(1)
+    spec, model = ROBOTS[robot], env.model
+    datas = [mujoco.MjData(model) for _ in range(m)]
+    post = spec.contact_forces
+    ours_time = plain_time = 0.0
+    ours_steps = 0
+    for _ in range(rounds):
+        actions = torch.rand(horizon, m, env.act_dim, generator=g) * 2 - 1
+        controls = actions.double().numpy()
+        env.reset_rows()
+        for d, src in zip(datas, env.datas, strict=True):
+            d.qpos[:], d.qvel[:] = src.qpos, src.qvel
+            mujoco.mj_forward(model, d)
+        finished = torch.zeros(m, dtype=torch.bool)
+        active: list[list[int]] = []
+        start = time.perf_counter()
+        for t in range(horizon):
+            active.append((~finished).nonzero().flatten().tolist())
+            _, _, terminated, truncated = env.advance(actions[t])
+            finished |= terminated | truncated
+            if bool(finished.all()):  # where the collector stops too
+                break
+        ours_time += time.perf_counter() - start
+        ours_steps += sum(len(rows) for rows in active)
+        start = time.perf_counter()
+        for t, rows in enumerate(active):
+            ctrl = controls[t]
+            for i in rows:
+                d = datas[i]
+                d.ctrl[:] = ctrl[i]
+                mujoco.mj_step(model, d, spec.frame_skip)
+                if post:
+                    mujoco.mj_rnePostConstraint(model, d)
+        plain_time += time.perf_counter() - start
+    return ours_steps / ours_time, ours_steps / plain_time
+
+
+def ppo_iteration(cfg: DictConfig, robot: str, n: int) -> float:
+    """Seconds per PPO policy iteration (CA) of a one-period run on ``locomotion/<robot>_vel``."""
+    root = Path(__file__).resolve().parents[1] / "conf"
+    name = {"hopper": "hopper_vel", "halfcheetah": "halfcheetah_vel", "ant": "ant_vel"}[robot]
+    run_cfg = cfg.copy()
+    OmegaConf.set_struct(run_cfg, False)
+    for group, path in (("env", f"env/locomotion/{name}.yaml"), ("learner", "learner/ppo.yaml")):
+        node = OmegaConf.load(root / path)
+        assert isinstance(node, DictConfig)
+        node.pop("defaults", None)
+        run_cfg[group] = node
+    run_cfg.logger = {"_target_": None}
+    return timed_period(run_cfg, n)[0] / n
+
+
 @hydra.main(version_base="1.3", config_path="../conf", config_name="bench")
 def main(cfg: DictConfig) -> float:
     if cfg.get("threads") is not None:
@@ -154,6 +224,17 @@ def main(cfg: DictConfig) -> float:
             f"Adaptive policy iteration {1e3 * adaptive:.0f} ms ({adaptive / t_ours:.1f} CA "
             f"policy iterations); MAML meta-iteration "
             f"{1e3 * meta:.0f} ms ({meta / t_ours:.1f} CA policy iterations)"
+        )
+    m = int(cfg.train.episodes)
+    for robot in cfg.bench.locomotion:
+        if robot not in ROBOTS:
+            raise SystemExit(f"bench.locomotion: unknown robot {robot!r}; valid: {sorted(ROBOTS)}")
+        ours_rate, plain_rate = locomotion_rates(robot, m, 100, int(cfg.bench.locomotion_rounds))
+        ppo = ppo_iteration(cfg, robot, int(cfg.bench.ppo_iterations))
+        print(
+            f"{robot} (m={m}): batched env {ours_rate:,.0f} control steps/s, plain mj_step loop "
+            f"{plain_rate:,.0f}/s, ratio {plain_rate / ours_rate:.2f}; "
+            f"PPO iteration ({m} x 100 steps + update) {1e3 * ppo:.0f} ms"
         )
     return ratio
 

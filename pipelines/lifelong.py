@@ -113,6 +113,8 @@ def main(cfg: DictConfig) -> float | None:
         bar.close()
         for s, handler in previous.items():
             signal.signal(s, handler)
+        if run.logger is not None:  # W&B marks the run finished, TensorBoard writes its events
+            run.logger.close()
     print(
         f"{summary['method']} on {summary['env']} (seed {summary['seed']}): "
         f"mean return {summary['mean_return']:.2f} +- {summary['se_return']:.2f} over "

@@ -25,6 +25,13 @@ METHOD = {
     "llirl": ["method=llirl", "method.model_hidden=[32,32]"],
     "ca": ["method=ca"],
     "robust": ["method=robust"],  # its pre-trained policy is part of the checkpoint
+    # MuJoCo rows, random initial states, PPO with Adam and the refitted baseline
+    "llirl_hopper": [
+        "env=locomotion/hopper_vel",
+        "env.horizon=20",
+        "method=llirl",
+        "method.model_hidden=[32,32]",
+    ],
 }
 
 
@@ -65,7 +72,7 @@ def comparable(run_dir: Path) -> tuple[np.ndarray, dict]:
     return np.load(run_dir / "returns.npy"), summary
 
 
-@pytest.mark.parametrize("method", ["llirl", "ca", "robust"])
+@pytest.mark.parametrize("method", sorted(METHOD))
 def test_sigkill_anywhere_then_resume_is_bit_identical(tmp_path, method):
     ref = tmp_path / "ref"
     proc = start(ref, *METHOD[method])

@@ -114,6 +114,13 @@ BAD = [
     ("method=llirl,method.new_policy_init=best", "method.new_policy_init"),
     ("method=llirl,method.model=g4", "method.model"),
     ("method=llirl,method.model_hidden=[0]", "method.model_hidden"),
+    ("env=locomotion/hopper_vel,learner.epochs=0", "learner.epochs"),
+    ("env=locomotion/hopper_vel,learner.loss.clip_epsilon=1.5", "learner.loss.clip_epsilon"),
+    ("env=locomotion/hopper_vel,learner.loss.entropy_coeff=-1", "learner.loss.entropy_coeff"),
+    ("env=locomotion/hopper_vel,learner.advantage.lmbda=2", "learner.advantage.lmbda"),
+    ("env=locomotion/hopper_vel,learner.advantage.reg_coeff=-1", "learner.advantage.reg_coeff"),
+    ("env=locomotion/ant_vel,env.velocity_range=[1.0]", "env.velocity_range"),
+    ("env=locomotion/ant_vel,env.explore_episodes=0", "env.explore_episodes"),
 ]  # fmt: skip
 
 

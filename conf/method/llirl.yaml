@@ -21,6 +21,7 @@ em_tol: 0.001                 # EM stops when no posterior entry moves more than
 candidate_init: random        # the new-cluster candidate starts random | copy_best (best-fitting model)
 candidate_fit_epochs: 1       # passes fitting the candidate to part of the period's data (0: none)
 holdout: 0.5                  # fraction of exploration episodes the expansion test is judged on
-explore_episodes: 1           # uniform-policy batches of m episodes per period, for inference only
+explore_episodes: null        # uniform-policy batches of m episodes per period, for inference only;
+                              # null: the env config's (env.explore_episodes: 1 navigation, 3 locomotion)
 new_policy_init: from_best    # a new cluster's policy: from_best | from_last | random
 keep_optimizer_state: true    # keep the learner's optimiser state per cluster

@@ -70,6 +70,8 @@ class BatchedTaskEnv(EnvBase):
             done=flag.clone(), terminated=flag.clone(), truncated=flag.clone(), shape=(m,)
         )
         self._steps = torch.zeros(m, dtype=torch.long, device=self.device)
+        #: The generator of random initial states (unused by deterministic resets).
+        self.generator: torch.Generator | None = None
         self.task = self.default_task().to(self.device).expand(m, self.task_dim).clone()
 
     # ----------------------------------------------------------------------------- subclass API
@@ -115,6 +117,11 @@ class BatchedTaskEnv(EnvBase):
         else:
             self.task[rows] = task
 
+    def set_generator(self, generator: torch.Generator | None) -> None:
+        """Sets the generator that random initial states are drawn from (a run's ``env``
+        stream); environments whose resets are deterministic ignore it."""
+        self.generator = generator
+
     # --------------------------------------------------------------------- tensor-level API
     def reset_rows(self, rows: torch.Tensor | None = None) -> torch.Tensor:
         """Resets the selected rows (all when ``None``) and returns every row's observation."""
@@ -133,7 +140,7 @@ class BatchedTaskEnv(EnvBase):
             ``(observation [m, obs_dim], reward [m], terminated [m], truncated [m])``.
         """
         reward, terminated = self._transition(action)
-        self._steps += 1
+        self._steps.add_(1)  # in place: assigning an attribute goes through EnvBase.__setattr__
         truncated = (self._steps >= self.horizon) & ~terminated
         return self._observe(), reward, terminated, truncated
 

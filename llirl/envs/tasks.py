@@ -9,6 +9,7 @@ that every draw of a run follows from its seed.
 from __future__ import annotations
 
 import abc
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +38,28 @@ class TaskSampler(abc.ABC):
     def _uniform(self, n: int, width: int, generator: torch.Generator | None) -> torch.Tensor:
         u = torch.rand(n, width, generator=generator)
         return TASK_LOW + (TASK_HIGH - TASK_LOW) * u
+
+
+class UniformTaskSampler(TaskSampler):
+    """Tasks uniform in the box ``[low, high]`` (the locomotion target velocities).
+
+    Args:
+        low: the lower corner, one number per task coordinate.
+        high: the upper corner.
+    """
+
+    def __init__(self, low: Sequence[float], high: Sequence[float]) -> None:
+        self.low = torch.as_tensor(list(low), dtype=torch.float32)
+        self.high = torch.as_tensor(list(high), dtype=torch.float32)
+        if self.low.shape != self.high.shape or self.low.dim() != 1:
+            raise ValueError(f"low and high must be equal-length lists, got {low} and {high}")
+        if not bool((self.high > self.low).all()):
+            raise ValueError(f"need high > low in every coordinate, got {low} and {high}")
+        self.task_dim = int(self.low.numel())
+
+    def sample(self, n: int, generator: torch.Generator | None = None) -> torch.Tensor:
+        u = torch.rand(n, self.task_dim, generator=generator)
+        return self.low + (self.high - self.low) * u
 
 
 class GoalTaskSampler(TaskSampler):

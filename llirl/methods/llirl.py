@@ -24,6 +24,7 @@ from llirl.mixture.mixture import CandidateInit, EnvModelMixture, InferenceResul
 from llirl.mixture.models import MODEL_KINDS, output_dim
 from llirl.policies.gaussian import UniformPolicy
 from llirl.seeding import make_generator
+from llirl.trainer import metrics as names
 
 if TYPE_CHECKING:
     from llirl.trainer.lifelong import LifelongRun
@@ -52,7 +53,9 @@ class LLIRL(LifelongMethod):
         candidate_fit_epochs: passes fitting the candidate to part of the data before the
             expansion test (``0``: the test uses the candidate as initialised).
         holdout: fraction of the exploration episodes held out for the expansion test.
-        explore_episodes: exploration batches (of ``m`` episodes) per period. Defaults to ``1``.
+        explore_episodes: exploration batches (of ``m`` episodes) per period; ``None`` (the
+            default) takes the environment config's ``explore_episodes`` (1 on navigation, 3 on
+            locomotion, as in the authors' scripts).
         new_policy_init: ``"from_best"``, ``"from_last"`` or ``"random"``.
         keep_optimizer_state: keep the learner's optimiser state per cluster.
     """
@@ -79,7 +82,7 @@ class LLIRL(LifelongMethod):
         candidate_init: CandidateInit = "random",
         candidate_fit_epochs: int = 1,
         holdout: float = 0.5,
-        explore_episodes: int = 1,
+        explore_episodes: int | None = None,
         new_policy_init: NewPolicyInit = "from_best",
         keep_optimizer_state: bool = True,
     ) -> None:
@@ -105,7 +108,7 @@ class LLIRL(LifelongMethod):
         }
         self.window = int(window)
         self.model = model
-        self.explore_episodes = int(explore_episodes)
+        self.explore_episodes = None if explore_episodes is None else int(explore_episodes)
         self.new_policy_init = new_policy_init
         self.keep_optimizer_state = bool(keep_optimizer_state)
         self.records: list[dict[str, Any]] = []
@@ -117,6 +120,8 @@ class LLIRL(LifelongMethod):
         if kind not in MODEL_KINDS:
             raise ValueError(f"env.model must be one of {MODEL_KINDS}, got {kind!r}")
         self.kind = kind
+        if self.explore_episodes is None:
+            self.explore_episodes = int(run.cfg.env.get("explore_episodes", 1))
         seed = int(run.cfg.seed)
         self.mixture = EnvModelMixture(
             self.window * (env.obs_dim + env.act_dim),
@@ -157,11 +162,13 @@ class LLIRL(LifelongMethod):
         with open(run.run_dir / RECORDS_FILE, "a") as f:
             f.write(json.dumps(record) + "\n")
         if run.logger is not None:
-            step = period * run.state.iterations
-            run.logger.log_scalar("lifelong/num_clusters", float(result.num_clusters), step=step)
-            run.logger.log_scalar("lifelong/cluster", float(result.cluster + 1), step=step)
-            run.logger.log_scalar("lifelong/posterior", float(max(result.posterior)), step=step)
-            run.logger.log_scalar("time/inference", record["inference_s"], step=step)
+            metrics = {
+                names.LIFELONG_NUM_CLUSTERS: float(result.num_clusters),
+                names.LIFELONG_CLUSTER: float(result.cluster + 1),
+                names.LIFELONG_POSTERIOR: float(result.posterior[result.cluster]),
+                names.TIME_INFERENCE: float(record["inference_s"]),
+            }
+            run.logger.log_metrics(metrics, step=names.period_step(period, run.state.iterations))
 
     def state_dict(self) -> dict[str, Any]:
         return {

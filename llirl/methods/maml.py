@@ -163,6 +163,7 @@ class MAML(PretrainedRestart):
             run.cfg.env, "env", exclude=ENV_META_KEYS, batch_size=k * m, device=run.base_env.device
         )
         assert isinstance(env, BatchedTaskEnv)
+        env.set_generator(generator)
         sampler = env.task_sampler()
         collector = EpisodeCollector(env, run.actor)
         meta = dict(run.actor.named_parameters())

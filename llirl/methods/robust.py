@@ -40,6 +40,8 @@ class Robust(PretrainedRestart):
                 optimizer,
                 self.pretrain_iterations,
                 max_grad_norm=None if max_norm is None else float(max_norm),
+                advantage=run.advantage,
+                epochs=run.epochs,
             )
         finally:
             run.schedule.set_randomize(False)

@@ -16,6 +16,7 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torch import nn
+from torch.distributions import Independent, Normal
 
 from llirl.policies.gaussian import diagonal_normal_log_prob, sample_diagonal_normal
 
@@ -85,6 +86,11 @@ class RecurrentGaussianActor(TensorDictModuleBase):
 
     def log_prob(self, window: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         return diagonal_normal_log_prob(action, self.loc(window), self.log_std)
+
+    def get_dist(self, tensordict: TensorDictBase) -> Independent:
+        """The action distribution as a ``torch.distributions`` object (for torchrl losses)."""
+        loc = self.loc(tensordict.get(self.observation_key))
+        return Independent(Normal(loc, self.log_std.exp().expand_as(loc)), 1)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         action, log_prob = self.sample(tensordict.get(self.observation_key))

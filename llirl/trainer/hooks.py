@@ -5,7 +5,8 @@ torchrl's :class:`~torchrl.trainers.Trainer` knows batches and optimisation step
 next task when a period is over, and tells its listeners when a period starts and ends. Methods
 plug in as listeners (``on_period_start`` chooses the starting policy, ``on_period_end`` writes
 back), so the loop itself is the same for every method. :class:`IterationRecorder` turns each
-batch into the per-iteration return and loss, and writes them to a torchrl logger.
+batch into the per-iteration return, loss and timings, and writes them to a torchrl logger under
+the names of :mod:`llirl.trainer.metrics`.
 
 All hooks here are :class:`~torchrl.trainers.TrainerHookBase` subclasses and register on any
 torchrl ``Trainer``, ours or one built by hand.
@@ -13,7 +14,9 @@ torchrl ``Trainer``, ours or one built by hand.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import time
 from typing import Any, Protocol, runtime_checkable
 
 import torch
@@ -23,6 +26,7 @@ from torchrl.trainers import Trainer, TrainerHookBase
 
 from llirl.collectors.episodes import episode_returns
 from llirl.errors import NumericalError
+from llirl.trainer import metrics as names
 from llirl.trainer.state import LifelongState
 from llirl.transforms.task_schedule import TaskSchedule
 
@@ -110,9 +114,19 @@ class PeriodClock(TrainerHookBase):
 class IterationRecorder(TrainerHookBase):
     """Records each iteration's mean return and loss into the state and a torchrl logger.
 
-    Registered at ``"pre_steps_log"`` (the batch, before the update: the return of the policy that
-    collected it), ``"post_optim_complete_log"`` (the loss) and ``"post_steps_log"`` (writes the
-    iteration's metrics, ``train/return`` and ``train/loss``, with the global iteration as step).
+    Registered at ``"setup"`` (starts the iteration clock), ``"pre_steps_log"`` (the batch, before
+    the update: the return of the policy that collected it), ``"post_optim_complete_log"`` (the
+    loss; the iteration's time stops here), ``"post_steps_log"`` (writes the iteration's metrics,
+    ``train/return``, ``train/loss``, ``time/iteration_s``, ..., at the global iteration index)
+    and ``"shutdown"`` (flushes the logger). With a :class:`PeriodClock` registered before it,
+    it also listens to the periods and logs ``time/period_s`` once per period, at the step of the
+    period's first iteration (see :mod:`llirl.trainer.metrics`). The logger is flushed after the
+    last iteration of every period, so that a killed run's TensorBoard or W&B files hold every
+    period it finished.
+
+    ``time/iteration_s`` covers collecting the iteration's episodes and the update, not the work
+    done between periods (checkpoints, LLIRL's inference), which ``time/period_s`` includes: a
+    period's time is that of its iterations plus its start.
 
     Args:
         state: the run's state (``returns`` and ``env_steps`` are filled in).
@@ -131,29 +145,60 @@ class IterationRecorder(TrainerHookBase):
         self.on_record = on_record
         self._pending: dict[str, float] = {}
         self._step = 0
+        now = time.perf_counter()
+        self._iteration_start = now
+        self._update_done: float | None = None
+        self._period_start = now
 
     def register(self, trainer: Trainer, name: str = "iteration_recorder") -> None:
         trainer.register_module(name, self)
+        # Without a clock there are no periods, only iterations. Listening before the method does
+        # puts LLIRL's inference inside the period's time.
+        with contextlib.suppress(LookupError):
+            PeriodClock.of(trainer).add_listener(self)
+        trainer.register_op("setup", self.start_clock)
         trainer.register_op("pre_steps_log", self.record_batch)
         trainer.register_op("post_optim_complete_log", self.record_loss)
         trainer.register_op("post_steps_log", self.flush)
+        trainer.register_op("shutdown", self.flush_logger)
+
+    def start_clock(self) -> None:
+        """Starts timing the first iteration (after the first period's start)."""
+        self._iteration_start = time.perf_counter()
+        self._update_done = None
+
+    def on_period_start(self, period: int) -> None:
+        self._period_start = time.perf_counter()
+
+    def on_period_end(self, period: int) -> None:
+        if self.logger is None:
+            return
+        elapsed = time.perf_counter() - self._period_start
+        step = names.period_step(period, self.state.iterations)
+        self.logger.log_metrics({names.TIME_PERIOD: elapsed}, step=step)
+
+    def flush_logger(self) -> None:
+        """Pushes what the logger buffers to disk (TensorBoard writes every two minutes)."""
+        if self.logger is not None:
+            self.logger.flush()
 
     def record_batch(self, batch: TensorDictBase) -> None:
         state = self.state
         mean_return = float(episode_returns(batch).mean())
         if not math.isfinite(mean_return):
-            raise NumericalError("train/return", state.period + 1, state.iteration + 1)
+            raise NumericalError(names.TRAIN_RETURN, state.period + 1, state.iteration + 1)
         steps = int(batch.get(("collector", "mask")).sum())
         state.returns[state.period, state.iteration] = mean_return
         state.env_steps += steps
-        self._step = state.period * state.iterations + state.iteration
+        self._step = names.iteration_step(state.period, state.iteration, state.iterations)
         self._pending = {
-            "train/return": mean_return,
-            "train/episode_length": steps / batch.shape[0],
-            "lifelong/period": float(state.period),
+            names.TRAIN_RETURN: mean_return,
+            names.TRAIN_EPISODE_LENGTH: steps / batch.shape[0],
+            names.LIFELONG_PERIOD: float(state.period),
         }
 
     def record_loss(self, optim_steps: int, average_losses: TensorDictBase | None) -> None:
+        self._update_done = time.perf_counter()
         if average_losses is None:
             return
         loss = sum(v for k, v in average_losses.items() if str(k).startswith("loss"))
@@ -161,18 +206,24 @@ class IterationRecorder(TrainerHookBase):
             value = float(loss.detach())
             if not math.isfinite(value):
                 state = self.state
-                raise NumericalError("train/loss", state.period + 1, state.iteration + 1)
-            self._pending["train/loss"] = value
+                raise NumericalError(names.TRAIN_LOSS, state.period + 1, state.iteration + 1)
+            self._pending[names.TRAIN_LOSS] = value
         if "grad_norm" in average_losses:
-            self._pending["train/grad_norm"] = float(average_losses.get("grad_norm").detach())
+            self._pending[names.TRAIN_GRAD_NORM] = float(average_losses.get("grad_norm").detach())
 
     def flush(self, batch: TensorDictBase) -> None:
+        end = self._update_done if self._update_done is not None else time.perf_counter()
+        self._pending[names.TIME_ITERATION] = end - self._iteration_start
         metrics, self._pending = self._pending, {}
         if self.logger is not None:
-            for key, value in metrics.items():
-                self.logger.log_scalar(key, value, step=self._step)
+            self.logger.log_metrics(metrics, step=self._step)
+            if (self._step + 1) % self.state.iterations == 0:  # the period's last iteration
+                self.logger.flush()
         if self.on_record is not None:
             self.on_record(metrics)
+        # The next iteration starts now: the period boundary (run in "post_steps") is behind us.
+        self._iteration_start = time.perf_counter()
+        self._update_done = None
 
     def state_dict(self) -> dict[str, Any]:
         return {}

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from hydra.errors import InstantiationException
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from torchrl.envs import TransformedEnv
@@ -40,6 +41,7 @@ from llirl.trainer.checkpoint import (
     trim_csv_scalars,
 )
 from llirl.trainer.hooks import IterationRecorder, PeriodClock
+from llirl.trainer.metrics import log_run_config
 from llirl.trainer.results import return_metrics, write_returns, write_summary
 from llirl.trainer.state import LifelongState
 from llirl.transforms.task_schedule import TaskSchedule
@@ -67,7 +69,7 @@ def instantiate_node(
 
 
 #: Keys of an environment node that are not constructor arguments.
-ENV_META_KEYS = ("name", "model")
+ENV_META_KEYS = ("name", "model", "explore_episodes")
 
 
 @dataclass
@@ -93,6 +95,10 @@ class LifelongRun:
     logger: Logger | None
     generators: dict[str, torch.Generator]
     env_name: str
+    #: The learner's advantage estimator (PPO's linear baseline), ``None`` for REINFORCE.
+    advantage: Any = None
+    #: Optimisation epochs over each batch (the learner's ``epochs``; 1 for REINFORCE).
+    epochs: int = 1
     wall_time_s: float = 0.0
     #: The command that resumes this run, written into unfinished summaries.
     resume_command: str | None = None
@@ -265,10 +271,33 @@ def _resolve_tasks(
 
 
 def build_logger(cfg: DictConfig, run_dir: Path) -> Logger | None:
+    """The run's torchrl logger (``cfg.logger``), writing under ``run_dir``.
+
+    Every logger gets ``log_dir=run_dir``, so its files stay with the run (``logs/`` for CSV and
+    TensorBoard, ``wandb/`` for W&B), and the run configuration as hyper-parameters. The metric
+    names are those of :mod:`llirl.trainer.metrics`, whichever the logger.
+
+    Returns:
+        The logger, or ``None`` for ``logger=none`` (no ``_target_``).
+
+    Raises:
+        ConfigError: the logger's package is not installed (``wandb``, ``tensorboard``).
+    """
     node = OmegaConf.select(cfg, "logger", default=None)
     if node is None or not node.get("_target_"):
         return None
-    return instantiate_node(node, "logger", log_dir=str(run_dir))
+    try:
+        logger = instantiate_node(node, "logger", log_dir=str(run_dir))
+    except InstantiationException as exc:
+        if not isinstance(exc.__cause__, ImportError):
+            raise
+        raise ConfigError(
+            "logger",
+            f"{node._target_} needs a package that is missing ({exc.__cause__}); "
+            "install it with pip install -e '.[wandb]'",
+        ) from exc
+    log_run_config(logger, cfg)
+    return logger
 
 
 def build_run(cfg: DictConfig, run_dir: str | Path) -> LifelongRun:
@@ -286,13 +315,14 @@ def build_run(cfg: DictConfig, run_dir: str | Path) -> LifelongRun:
     seed_everything(seed)
     device = torch.device(cfg.device)
     # Task draws stay on the CPU (tasks are tiny); action noise is drawn where the actions live.
-    generators = {name: make_generator(seed, name) for name in ("tasks", "randomize")}
+    generators = {name: make_generator(seed, name) for name in ("tasks", "randomize", "env")}
     generators |= {name: make_generator(seed, name, device) for name in ("policy", "explore")}
 
     m = int(cfg.train.episodes)
     env = instantiate_node(cfg.env, "env", exclude=ENV_META_KEYS, batch_size=m, device=device)
     if not isinstance(env, BatchedTaskEnv):
         raise ConfigError("env", f"must build a BatchedTaskEnv, got {type(env).__name__}")
+    env.set_generator(generators["env"])
     tasks = _resolve_tasks(cfg, env, generators["tasks"])
     schedule = TaskSchedule(tasks, sampler=env.task_sampler(), generator=generators["randomize"])
     tenv = TransformedEnv(env, schedule)
@@ -309,8 +339,14 @@ def build_run(cfg: DictConfig, run_dir: str | Path) -> LifelongRun:
     )
     actor = actor.to(device)
     loss = instantiate_node(cfg.learner.loss, "learner.loss", actor=actor)
-    if hasattr(actor, "observation_key") and hasattr(loss, "set_keys"):
+    if hasattr(actor, "observation_key") and hasattr(loss.tensor_keys, "observation"):
         loss.set_keys(observation=actor.observation_key)
+    advantage = None
+    if OmegaConf.select(cfg, "learner.advantage", default=None) is not None:
+        advantage = instantiate_node(
+            cfg.learner.advantage, "learner.advantage", obs_dim=env.obs_dim
+        )
+    epochs = int(cfg.learner.get("epochs", 1))
     optimizer = instantiate_node(
         cfg.learner.optimizer, "learner.optimizer", params=actor.parameters()
     )
@@ -323,7 +359,7 @@ def build_run(cfg: DictConfig, run_dir: str | Path) -> LifelongRun:
         collector=collector,
         total_frames=collector.total_frames + 1,
         frame_skip=1,
-        optim_steps_per_batch=1,
+        optim_steps_per_batch=epochs,
         loss_module=loss,
         optimizer=optimizer,
         optimization_stepper=DefaultOptimizationStepper(),
@@ -335,6 +371,8 @@ def build_run(cfg: DictConfig, run_dir: str | Path) -> LifelongRun:
         log_interval=math.inf,
         auto_log_optim_steps=False,
     )
+    if advantage is not None:
+        advantage.register(trainer)
     logger = build_logger(cfg, run_dir)
     clock = PeriodClock(state, schedule)
     clock.register(trainer)
@@ -355,6 +393,8 @@ def build_run(cfg: DictConfig, run_dir: str | Path) -> LifelongRun:
         logger=logger,
         generators=generators,
         env_name=str(cfg.env.name),
+        advantage=advantage,
+        epochs=epochs,
     )
     method.setup(run)
     clock.add_listener(method)

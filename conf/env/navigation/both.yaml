@@ -7,3 +7,4 @@ name: navigation/both           # the name written to summary.json
 variant: both
 horizon: 100                  # H: the time limit of an episode
 model: g3                     # the environment-model form LLIRL clusters with
+explore_episodes: 1           # LLIRL's exploration batches per period (method.explore_episodes: null)

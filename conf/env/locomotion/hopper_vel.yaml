@@ -1,0 +1,12 @@
+# Hopper (gymnasium's MuJoCo model) running at a target velocity in [0, 1.0]: observation 11, 3 actuators.
+defaults:
+  - locomotion_schema
+  - override /learner@_global_.learner: ppo   # the default learner here (learner=... still wins)
+  - _self_
+_target_: llirl.envs.LocomotionEnv
+name: locomotion/hopper_vel
+robot: hopper
+horizon: 100                  # H: the time limit of an episode
+velocity_range: null          # [low, high] of the target velocity; null: [0, 1.0], the paper's
+model: g1                     # the environment-model form LLIRL clusters with (reward)
+explore_episodes: 3           # LLIRL's exploration batches per period (method.explore_episodes: null)
