@@ -174,8 +174,12 @@ def locomotion_rates(robot: Robot, m: int, horizon: int, rounds: int) -> tuple[f
     return ours_steps / ours_time, ours_steps / plain_time
 
 
-def ppo_iteration(cfg: DictConfig, robot: str, n: int) -> float:
-    """Seconds per PPO policy iteration (CA) of a one-period run on ``locomotion/<robot>_vel``."""
+def ppo_iteration(cfg: DictConfig, robot: str, n: int) -> tuple[float, float]:
+    """(seconds, env steps) per PPO policy iteration (CA), one period on ``locomotion/<robot>_vel``.
+
+    Hopper and Ant episodes of an untrained policy end early, so their iterations hold fewer than
+    ``m x 100`` steps; HalfCheetah's never do.
+    """
     root = Path(__file__).resolve().parents[1] / "conf"
     name = {"hopper": "hopper_vel", "halfcheetah": "halfcheetah_vel", "ant": "ant_vel"}[robot]
     run_cfg = cfg.copy()
@@ -186,7 +190,8 @@ def ppo_iteration(cfg: DictConfig, robot: str, n: int) -> float:
         node.pop("defaults", None)
         run_cfg[group] = node
     run_cfg.logger = {"_target_": None}
-    return timed_period(run_cfg, n)[0] / n
+    seconds, summary = timed_period(run_cfg, n)
+    return seconds / n, summary["env_steps"] / n
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="bench")
@@ -230,11 +235,11 @@ def main(cfg: DictConfig) -> float:
         if robot not in ROBOTS:
             raise SystemExit(f"bench.locomotion: unknown robot {robot!r}; valid: {sorted(ROBOTS)}")
         ours_rate, plain_rate = locomotion_rates(robot, m, 100, int(cfg.bench.locomotion_rounds))
-        ppo = ppo_iteration(cfg, robot, int(cfg.bench.ppo_iterations))
+        ppo, steps = ppo_iteration(cfg, robot, int(cfg.bench.ppo_iterations))
         print(
             f"{robot} (m={m}): batched env {ours_rate:,.0f} control steps/s, plain mj_step loop "
-            f"{plain_rate:,.0f}/s, ratio {plain_rate / ours_rate:.2f}; "
-            f"PPO iteration ({m} x 100 steps + update) {1e3 * ppo:.0f} ms"
+            f"{plain_rate:,.0f}/s, ratio {plain_rate / ours_rate:.2f}; PPO iteration "
+            f"({m} episodes of up to 100 steps, {steps:.0f} steps, + update) {1e3 * ppo:.0f} ms"
         )
     return ratio
 

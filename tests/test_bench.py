@@ -1,0 +1,25 @@
+"""The benchmark runs end to end on tiny settings and prints every figure it promises."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+
+from tests.conftest import ROOT
+
+
+def test_bench_prints_every_timing(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "pipelines.bench", "bench.rounds=1", "bench.iterations=1",
+         "bench.inference_periods=2", "bench.baseline_iterations=1", "train.episodes=4",
+         "bench.locomotion=[halfcheetah]", "bench.locomotion_rounds=1", "bench.ppo_iterations=1"],
+        cwd=tmp_path, env={"PYTHONPATH": str(ROOT), "PATH": ""}, capture_output=True, text=True,
+        timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    out = proc.stdout
+    assert re.search(r"policy iteration .* ratio \d+\.\d\d", out)
+    assert "LLIRL period-start inference over 2 periods" in out
+    assert "Adaptive policy iteration" in out and "MAML meta-iteration" in out
+    assert re.search(r"halfcheetah \(m=4\): batched env .* ratio \d+\.\d\d; PPO iteration", out)
