@@ -21,8 +21,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from llirl.envs.batched import BatchedTaskEnv
-from llirl.envs.tasks import TaskSampler, UniformTaskSampler
+from llirl.envs.velocity import VelocityTaskEnv, check_velocity_range
 
 #: The suite task each body is built with (its physics and observations; the reward is ours).
 DOMAINS: dict[str, str] = {"cheetah": "run", "hopper": "hop", "quadruped": "run"}
@@ -35,7 +34,7 @@ def make_suite_env(domain: str) -> Any:
     return DMControlEnv(domain, DOMAINS[domain])
 
 
-class DMControlVelocityEnv(BatchedTaskEnv):
+class DMControlVelocityEnv(VelocityTaskEnv):
     """A dm_control body rewarded for running at a target velocity, ``m`` rows.
 
     Args:
@@ -51,8 +50,6 @@ class DMControlVelocityEnv(BatchedTaskEnv):
         device: where the returned tensors live (the physics runs on the CPU).
     """
 
-    task_dim = 1
-
     def __init__(
         self,
         domain: str = "cheetah",
@@ -66,19 +63,15 @@ class DMControlVelocityEnv(BatchedTaskEnv):
     ) -> None:
         if domain not in DOMAINS:
             raise ValueError(f"unknown dm_control domain {domain!r}; valid: {sorted(DOMAINS)}")
-        low, high = velocity_range
-        if not (math.isfinite(low) and math.isfinite(high) and high > low):
-            raise ValueError(f"velocity_range must be finite with high > low, got {[low, high]}")
+        check_velocity_range(velocity_range)  # before building m suite environments
         self.domain = domain
-        self.velocity_range = (float(low), float(high))
-        self.alive_bonus, self.velocity_coef = float(alive_bonus), float(velocity_coef)
         m = int(batch_size)
         rows = [make_suite_env(domain) for _ in range(max(m, 1))]
         first = rows[0]
         self._obs_keys = list(first.observation_spec.keys())
         self.obs_dim = int(sum(first.observation_spec[k].shape.numel() for k in self._obs_keys))
         self.act_dim = int(first.action_spec.shape[-1])
-        super().__init__(m, horizon, action_low=-1.0, action_high=1.0, device=device)
+        super().__init__(m, horizon, velocity_range, alive_bonus, velocity_coef, device=device)
         #: The torchrl environments, one per row, and their dm_control environments.
         self.rows = rows
         self._suite = [row._env for row in rows]
@@ -90,26 +83,6 @@ class DMControlVelocityEnv(BatchedTaskEnv):
         self._torso = physics.model.name2id("torso", "body")
         self._obs = np.zeros((m, self.obs_dim))
         self._x = np.zeros(m)
-        self._finished = np.zeros(m, dtype=bool)
-        self._elapsed = np.zeros(m, dtype=np.int64)
-        self._goal = self.task[:, 0].detach().cpu().double().numpy().copy()
-
-    def default_task(self) -> torch.Tensor:
-        low, high = self.velocity_range
-        return torch.tensor([0.5 * (low + high)])
-
-    def task_sampler(self) -> TaskSampler:
-        """Target velocities uniform in :attr:`velocity_range`."""
-        low, high = self.velocity_range
-        return UniformTaskSampler([low], [high])
-
-    def set_task(self, task: torch.Tensor, rows: torch.Tensor | None = None) -> None:
-        super().set_task(task, rows)
-        self._goal = self.task[:, 0].detach().cpu().double().numpy().copy()
-
-    def _set_seed(self, seed: int | None) -> None:
-        if seed is not None:
-            self.generator = torch.Generator().manual_seed(int(seed))
 
     def _store(self, i: int, observation: dict[str, np.ndarray]) -> None:
         flat = [np.asarray(observation[k], dtype=np.float64).ravel() for k in self._obs_keys]
@@ -123,8 +96,7 @@ class DMControlVelocityEnv(BatchedTaskEnv):
             env = self._suite[i]
             env.task.random.seed(int(seed))
             self._store(i, env.reset().observation)
-        self._finished[index] = False
-        self._elapsed[index] = 0
+        self.start_rows(index)
 
     def _observe(self) -> torch.Tensor:
         return torch.from_numpy(self._obs.astype(np.float32)).to(self.device)
@@ -132,19 +104,10 @@ class DMControlVelocityEnv(BatchedTaskEnv):
     def _transition(self, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         ctrl = action.detach().to("cpu", torch.float64).clamp(-1.0, 1.0).numpy()
         x_before = self._x.copy()
-        for i in np.flatnonzero(~self._finished).tolist():
+        for i in self.running_rows():
             self._store(i, self._suite[i].step(ctrl[i]).observation)
         velocity = (self._x - x_before) / self.dt
-        reward = self.alive_bonus - self.velocity_coef * np.abs(velocity - self._goal)
-        finished, elapsed = self._finished, self._elapsed
-        terminated = ~(np.isfinite(self._obs).all(1) | finished)
-        reward[finished] = 0.0
-        elapsed += 1
-        finished |= terminated | (elapsed >= self.horizon)
-        return (
-            torch.from_numpy(reward.astype(np.float32)).to(self.device),
-            torch.from_numpy(terminated).to(self.device),
-        )
+        return self.finish_step(velocity, np.isfinite(self._obs).all(1))
 
 
 __all__ = ["DOMAINS", "DMControlVelocityEnv", "make_suite_env"]

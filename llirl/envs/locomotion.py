@@ -17,7 +17,6 @@ until they are reset (their physics would only waste time, and a fallen hopper m
 
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,8 +25,7 @@ from typing import Any, Literal
 import numpy as np
 import torch
 
-from llirl.envs.batched import BatchedTaskEnv
-from llirl.envs.tasks import TaskSampler, UniformTaskSampler
+from llirl.envs.velocity import VelocityTaskEnv
 
 Robot = Literal["hopper", "halfcheetah", "ant"]
 
@@ -160,7 +158,7 @@ def load_model(file_name: str) -> Any:
     return model
 
 
-class LocomotionEnv(BatchedTaskEnv):
+class LocomotionEnv(VelocityTaskEnv):
     """Hopper, HalfCheetah or Ant rewarded for running at a target velocity, ``m`` rows.
 
     Args:
@@ -182,8 +180,6 @@ class LocomotionEnv(BatchedTaskEnv):
         torch.Size([4, 10])
     """
 
-    task_dim = 1
-
     def __init__(
         self,
         robot: Robot = "hopper",
@@ -200,10 +196,6 @@ class LocomotionEnv(BatchedTaskEnv):
             raise ValueError(f"unknown robot {robot!r}; valid: {sorted(ROBOTS)}")
         self.robot = robot
         self.spec = spec = ROBOTS[robot]
-        low, high = spec.velocity_range if velocity_range is None else velocity_range
-        if not (math.isfinite(low) and math.isfinite(high) and high > low):
-            raise ValueError(f"velocity_range must be finite with high > low, got {[low, high]}")
-        self.velocity_range = (float(low), float(high))
         self.model = load_model(spec.model_file)
         model = self.model
         self.dt = float(model.opt.timestep) * spec.frame_skip
@@ -216,7 +208,14 @@ class LocomotionEnv(BatchedTaskEnv):
             + (6 * model.nbody if spec.contact_forces else 0)
         )
         self.act_dim = int(model.nu)
-        super().__init__(batch_size, horizon, action_low=-1.0, action_high=1.0, device=device)
+        super().__init__(
+            batch_size,
+            horizon,
+            spec.velocity_range if velocity_range is None else velocity_range,
+            spec.alive_bonus,
+            spec.velocity_coef,
+            device=device,
+        )
         m = self.num_rows
         self.datas = [mujoco.MjData(model) for _ in range(m)]
         self._init_qpos = self.datas[0].qpos.copy()
@@ -225,9 +224,6 @@ class LocomotionEnv(BatchedTaskEnv):
         self._qvel = np.zeros((m, model.nv))
         self._xpos = np.zeros((m, 3))
         self._cfrc = np.zeros((m, model.nbody, 6)) if spec.contact_forces else None
-        self._finished = np.zeros(m, dtype=bool)
-        self._elapsed = np.zeros(m, dtype=np.int64)
-        self._goal = self.task[:, 0].detach().cpu().double().numpy().copy()
         # Views of each row's MjData buffers, taken once: attribute access on MjData builds a new
         # array wrapper every time, which costs as much as the copy itself at these sizes.
         self._views = [
@@ -237,24 +233,6 @@ class LocomotionEnv(BatchedTaskEnv):
         self._mj_step = mujoco.mj_step
         self._mj_forward = mujoco.mj_forward
         self._mj_post = mujoco.mj_rnePostConstraint
-
-    # ----------------------------------------------------------------------------- tasks
-    def default_task(self) -> torch.Tensor:
-        low, high = ROBOTS[self.robot].velocity_range
-        return torch.tensor([0.5 * (low + high)])
-
-    def task_sampler(self) -> TaskSampler:
-        """Target velocities uniform in :attr:`velocity_range`."""
-        low, high = self.velocity_range
-        return UniformTaskSampler([low], [high])
-
-    def set_task(self, task: torch.Tensor, rows: torch.Tensor | None = None) -> None:
-        super().set_task(task, rows)
-        self._goal = self.task[:, 0].detach().cpu().double().numpy().copy()
-
-    def _set_seed(self, seed: int | None) -> None:
-        if seed is not None:
-            self.generator = torch.Generator().manual_seed(int(seed))
 
     # ----------------------------------------------------------------------------- physics
     def _read(self, i: int) -> None:
@@ -293,8 +271,7 @@ class LocomotionEnv(BatchedTaskEnv):
             if self._cfrc is not None:
                 self._mj_post(model, data)
             self._read(i)
-        self._finished[index] = False
-        self._elapsed[index] = 0
+        self.start_rows(index)
 
     def _observe(self) -> torch.Tensor:
         spec = self.spec
@@ -333,7 +310,7 @@ class LocomotionEnv(BatchedTaskEnv):
         x_before = self._x()
         step, post, frame_skip = self._mj_step, self._mj_post, spec.frame_skip
         qpos_all, qvel_all, xpos_all, cfrc_all = self._qpos, self._qvel, self._xpos, self._cfrc
-        for i in np.flatnonzero(~self._finished).tolist():
+        for i in self.running_rows():
             data, ctrl_view, qpos, qvel, xpos, cfrc = self._views[i]
             ctrl_view[:] = ctrl[i]
             step(model, data, frame_skip)
@@ -343,18 +320,7 @@ class LocomotionEnv(BatchedTaskEnv):
             if cfrc_all is not None:
                 post(model, data)
                 cfrc_all[i] = cfrc
-        velocity = (self._x() - x_before) / self.dt
-        reward = spec.alive_bonus - spec.velocity_coef * np.abs(velocity - self._goal)
-        # Rows already finished keep their last state; their reward is masked by the collector.
-        finished, elapsed = self._finished, self._elapsed  # in place: no module __setattr__
-        terminated = ~(self._healthy() | finished)
-        reward[finished] = 0.0
-        elapsed += 1
-        finished |= terminated | (elapsed >= self.horizon)
-        return (
-            torch.from_numpy(reward.astype(np.float32)).to(self.device),
-            torch.from_numpy(terminated).to(self.device),
-        )
+        return self.finish_step((self._x() - x_before) / self.dt, self._healthy())
 
 
 __all__ = ["ROBOTS", "LocomotionEnv", "RobotSpec", "gymnasium_model_path", "load_model"]
