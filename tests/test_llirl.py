@@ -174,3 +174,22 @@ def test_method_model_overrides_the_env_model(tmp_path):
     assert r.method.mixture.out_dim == 4 * (1 + 2)  # h * (reward + next state)
     r2 = build_run(compose_config(*TINY, "method=llirl", *SMALL_MODELS), tmp_path / "b")
     assert r2.method.kind == "g1" and r2.method.mixture.out_dim == 4
+
+
+def test_a_copied_policy_brings_its_optimiser_state():
+    actor = torch.nn.Linear(3, 2)
+    opt = torch.optim.Adam(actor.parameters(), lr=1e-3)
+    actor(torch.ones(1, 3)).sum().backward()
+    opt.step()
+    library = PolicyLibrary()
+    library.add(actor.state_dict(), opt.state_dict())
+    library.add(actor.state_dict())  # fresh weights come with a fresh optimiser
+    fresh = torch.optim.Adam(actor.parameters(), lr=1e-3)
+    library.load(0, actor, fresh)
+    steps = [s["step"] for s in fresh.state.values()]
+    assert steps and all(float(s) == 1.0 for s in steps)
+    library.load(1, actor, fresh)
+    assert not fresh.state
+    stateless = PolicyLibrary(keep_optimizer_state=False)
+    stateless.add(actor.state_dict(), opt.state_dict())
+    assert stateless.optimizer_states == [None]

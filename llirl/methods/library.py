@@ -36,10 +36,16 @@ class PolicyLibrary:
     def __len__(self) -> int:
         return len(self.policies)
 
-    def add(self, policy_state: dict[str, torch.Tensor]) -> int:
-        """Adds a cluster's policy; returns its index. It starts with a fresh optimiser state."""
+    def add(
+        self,
+        policy_state: dict[str, torch.Tensor],
+        optimizer_state: dict[str, Any] | None = None,
+    ) -> int:
+        """Adds a cluster's policy and the optimiser state it starts with (``None``: fresh);
+        returns its index."""
         self.policies.append(_clone(policy_state))
-        self.optimizer_states.append(None)
+        keep = self.keep_optimizer_state and optimizer_state is not None
+        self.optimizer_states.append(copy.deepcopy(optimizer_state) if keep else None)
         return len(self.policies) - 1
 
     def load(self, cluster: int, actor: nn.Module, optimizer: torch.optim.Optimizer | None) -> None:

@@ -45,7 +45,8 @@ class ClusterInferenceHook(TrainerHookBase):
         model: the environment-model form, ``"g1"``, ``"g2"`` or ``"g3"``.
         window: ``h``, steps per model sample. Defaults to ``4``.
         explore_batches: exploration batches (of ``m`` episodes) per period. Defaults to ``1``.
-        new_policy_init: the policy of a new cluster: a copy of the old cluster with the highest
+        new_policy_init: the policy of a new cluster (with the optimiser state it was trained
+            with, when copied): a copy of the old cluster with the highest
             posterior (``"from_best"``), of the policy trained last (``"from_last"``), or fresh
             weights (``"random"``). Defaults to ``"from_best"``.
         optimizer: the learner's optimiser, whose state follows the policies (see
@@ -100,17 +101,25 @@ class ClusterInferenceHook(TrainerHookBase):
             eps.append(ep + b * batch.shape[0])
         return torch.cat(xs), torch.cat(ys), torch.cat(eps), steps
 
-    def _new_policy(self, result: InferenceResult) -> dict[str, torch.Tensor]:
+    def _new_policy(
+        self, result: InferenceResult
+    ) -> tuple[dict[str, torch.Tensor], dict[str, Any] | None]:
+        """A new cluster's policy and the optimiser state its learner continues from.
+
+        A copied policy brings its optimiser state along (Adam's moments, for PPO), so the new
+        cluster's learner continues exactly as the source's would; fresh weights start fresh.
+        """
+        live_optimizer = None if self.optimizer is None else self.optimizer.state_dict()
         if not len(self.library) or self.new_policy_init == "from_last":
-            return self.actor.state_dict()
+            return self.actor.state_dict(), live_optimizer
         if self.new_policy_init == "from_best":
             # in log space: the old clusters' posteriors may all underflow next to the new one's
-            old = torch.tensor(result.initial_log_posterior[: len(self.library)])
-            return self.library.policies[int(old.argmax())]
+            best = int(torch.tensor(result.initial_log_posterior[: len(self.library)]).argmax())
+            return self.library.policies[best], self.library.optimizer_states[best]
         fresh = copy.deepcopy(self.actor)
         reset: Callable[[torch.Generator | None], None] = fresh.reset_parameters  # type: ignore[assignment]
         reset(self.generator)
-        return fresh.state_dict()
+        return fresh.state_dict(), None
 
     def on_period_start(self, period: int) -> None:
         start = time.perf_counter()
@@ -120,7 +129,7 @@ class ClusterInferenceHook(TrainerHookBase):
         except NumericalError as exc:
             raise NumericalError(exc.quantity, period + 1) from exc
         while len(self.library) < self.mixture.num_clusters:
-            self.library.add(self._new_policy(result))
+            self.library.add(*self._new_policy(result))
         self.library.load(result.cluster, self.actor, self.optimizer)
         self.assignments.append(result.cluster)
         if self.state is not None:
