@@ -198,7 +198,7 @@ class PPOSchema:
     name: str = "ppo"
     gamma: float = 0.99
     epochs: int = 5
-    max_grad_norm: Optional[float] = None  # noqa: UP045
+    max_grad_norm: Optional[float] = 1.0  # noqa: UP045
     loss: PPOLossSchema = field(default_factory=PPOLossSchema)
     advantage: AdvantageSchema = field(default_factory=AdvantageSchema)
     optimizer: AdamSchema = field(default_factory=AdamSchema)

@@ -5,7 +5,7 @@ defaults:
 name: ppo
 gamma: 0.99                   # discount of the returns the baseline is fitted to, in (0, 1]
 epochs: 5                     # full-batch optimisation epochs per iteration
-max_grad_norm: null           # gradient-norm clip (null: no clipping, the paper's)
+max_grad_norm: 1.0            # gradient-norm clip before each Adam step (the authors' PPO clips at 1.0)
 loss:
   _target_: llirl.objectives.MaskedPPOLoss
   clip_epsilon: 0.2           # the ratio clip
