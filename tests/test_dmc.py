@@ -68,3 +68,27 @@ def test_llirl_runs_on_each_variant(tmp_path, name):
     summary = build_run(cfg, tmp_path).train()
     assert summary["status"] == "complete" and summary["num_clusters"] >= 1
     assert np.isfinite(np.load(tmp_path / "returns.npy")).all()
+
+
+@pytest.mark.parametrize("gl", [None, "egl"])
+def test_headless_with_mujoco_gl_unset_or_egl(gl):
+    import os
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "MUJOCO_GL")}
+    if gl is not None:
+        env["MUJOCO_GL"] = gl
+    code = (
+        "import torch\n"
+        "from llirl.envs import DMControlVelocityEnv, LocomotionEnv\n"
+        "for e in (LocomotionEnv('ant', batch_size=2), DMControlVelocityEnv('hopper', 2)):\n"
+        "    e.set_generator(torch.Generator().manual_seed(0))\n"
+        "    assert e.rollout(3, break_when_any_done=False).shape == (2, 3)\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 0, proc.stderr
