@@ -62,6 +62,24 @@ def test_csv_logs_every_metric_once_per_step(tmp_path):
     assert period_s[0] >= sum(iteration_s[:ITERATIONS])
 
 
+def test_every_iteration_of_a_period_is_on_disk_when_its_checkpoint_is_written(
+    tmp_path, monkeypatch
+):
+    """A run killed right after a checkpoint has logged every iteration the checkpoint holds."""
+    import llirl.trainer.lifelong as lifelong
+
+    seen: list[int] = []
+    save = lifelong.save_checkpoint
+
+    def recording_save(run_dir, state):
+        seen.append(len(csv_steps(run_dir, names.TRAIN_RETURN)))
+        save(run_dir, state)
+
+    monkeypatch.setattr(lifelong, "save_checkpoint", recording_save)
+    build_run(compose_config(*RUN, "logger=csv"), tmp_path).train()
+    assert seen == [ITERATIONS * (p + 1) for p in range(PERIODS)]
+
+
 def test_resumed_run_logs_each_step_once(tmp_path):
     """Stopped in the middle of the second period, then resumed: no CSV row appears twice."""
     run = build_run(compose_config(*RUN, "logger=csv"), tmp_path)

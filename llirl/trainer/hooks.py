@@ -120,9 +120,9 @@ class IterationRecorder(TrainerHookBase):
     ``train/return``, ``train/loss``, ``time/iteration_s``, ..., at the global iteration index)
     and ``"shutdown"`` (flushes the logger). With a :class:`PeriodClock` registered before it,
     it also listens to the periods and logs ``time/period_s`` once per period, at the step of the
-    period's first iteration (see :mod:`llirl.trainer.metrics`). The logger is flushed after the
-    last iteration of every period, so that a killed run's TensorBoard or W&B files hold every
-    period it finished.
+    period's first iteration (see :mod:`llirl.trainer.metrics`). A period's last iteration is
+    written, and the logger flushed, when the period ends, before the run's checkpoint: a killed
+    run's logs hold every iteration of every period its checkpoint holds.
 
     ``time/iteration_s`` covers collecting the iteration's episodes and the update, not the work
     done between periods (checkpoints, LLIRL's inference), which ``time/period_s`` includes: a
@@ -171,6 +171,9 @@ class IterationRecorder(TrainerHookBase):
         self._period_start = time.perf_counter()
 
     def on_period_end(self, period: int) -> None:
+        # The period's last iteration is written now, before the checkpoint that ends the period
+        # (listeners after this one): a run killed right after it has logged every row it saved.
+        self._emit()
         if self.logger is None:
             return
         elapsed = time.perf_counter() - self._period_start
@@ -211,7 +214,10 @@ class IterationRecorder(TrainerHookBase):
         if "grad_norm" in average_losses:
             self._pending[names.TRAIN_GRAD_NORM] = float(average_losses.get("grad_norm").detach())
 
-    def flush(self, batch: TensorDictBase) -> None:
+    def _emit(self) -> None:
+        """Writes the current iteration's metrics, once."""
+        if not self._pending:
+            return
         end = self._update_done if self._update_done is not None else time.perf_counter()
         self._pending[names.TIME_ITERATION] = end - self._iteration_start
         metrics, self._pending = self._pending, {}
@@ -221,6 +227,9 @@ class IterationRecorder(TrainerHookBase):
                 self.logger.flush()
         if self.on_record is not None:
             self.on_record(metrics)
+
+    def flush(self, batch: TensorDictBase) -> None:
+        self._emit()
         # The next iteration starts now: the period boundary (run in "post_steps") is behind us.
         self._iteration_start = time.perf_counter()
         self._update_done = None
