@@ -117,6 +117,30 @@ def test_tensorboard_writes_event_files_with_the_metric_names(tmp_path):
     assert list(logs.glob("*/events.out.tfevents.*"))
 
 
+def test_resumed_tensorboard_run_shows_each_step_once(tmp_path):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    run = build_run(compose_config(*RUN, "logger=tensorboard"), tmp_path)
+
+    def stop_mid_second_period(metrics: dict[str, float]) -> None:
+        if metrics[names.LIFELONG_PERIOD] == 1:
+            run.request_stop()
+
+    with pytest.raises(RunInterrupted):
+        run.train(stop_mid_second_period)
+    run.logger.close()
+    resumed = build_run(compose_config(*RUN, "logger=tensorboard", "resume=true"), tmp_path)
+    assert resumed.resume()
+    resumed.train()
+    resumed.logger.close()
+    events = EventAccumulator(str(tmp_path / "logs"))
+    events.Reload()
+    for name in ALL_METRICS:
+        assert [e.step for e in events.Scalars(name)] == expected_steps(name), name
+    returns = [e.value for e in events.Scalars(names.TRAIN_RETURN)]
+    assert returns == pytest.approx(resumed.state.returns.reshape(-1).tolist())
+
+
 def wandb_env(tmp_path: Path) -> dict[str, str]:
     """An environment in which W&B works offline, silently, and only inside ``tmp_path``."""
     home = tmp_path / "wandb_home"

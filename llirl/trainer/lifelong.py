@@ -23,6 +23,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from torchrl.envs import TransformedEnv
 from torchrl.record.loggers import Logger
+from torchrl.record.loggers.tensorboard import TensorboardLogger
 from torchrl.trainers import DefaultOptimizationStepper, Trainer
 
 from llirl.collectors.episodes import EpisodeCollector
@@ -180,15 +181,21 @@ class LifelongRun:
     def resume(self) -> bool:
         """Restores the last checkpoint of ``run_dir``; ``False`` when there is none yet.
 
-        The interrupted period is run again from its start, so its log rows are dropped first.
+        The interrupted period is run again from its start, so its log rows are dropped first
+        (CSV files are cut; TensorBoard is told to purge every event from that step on).
         """
         state = load_checkpoint(self.run_dir)
         if state is None:
             return False
         self.load_state_dict(state)
-        trim_csv_scalars(
-            self.run_dir / "logs" / "scalars", self.state.periods_done * self.state.iterations
-        )
+        first_step = self.state.periods_done * self.state.iterations
+        trim_csv_scalars(self.run_dir / "logs" / "scalars", first_step)
+        if isinstance(self.logger, TensorboardLogger):
+            from torch.utils.tensorboard import SummaryWriter
+
+            old = self.logger.experiment
+            self.logger.experiment = SummaryWriter(log_dir=old.log_dir, purge_step=first_step)
+            old.close()
         return True
 
     def request_stop(self) -> None:
