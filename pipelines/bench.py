@@ -181,7 +181,7 @@ def ppo_iteration(cfg: DictConfig, robot: str, n: int) -> tuple[float, float]:
     ``m x 100`` steps; HalfCheetah's never do.
     """
     root = Path(__file__).resolve().parents[1] / "conf"
-    name = {"hopper": "hopper_vel", "halfcheetah": "halfcheetah_vel", "ant": "ant_vel"}[robot]
+    name = f"{robot}_vel"
     run_cfg = cfg.copy()
     OmegaConf.set_struct(run_cfg, False)
     for group, path in (("env", f"env/locomotion/{name}.yaml"), ("learner", "learner/ppo.yaml")):

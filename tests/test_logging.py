@@ -46,6 +46,19 @@ def test_flat_hparams_keeps_scalars_and_writes_lists_as_text():
     assert flat == {"a.b": 1, "a.c": "[2, 3]", "a.d": None, "e": "x", "f": True}
 
 
+def interrupt_in_the_second_period(run_dir: Path, *overrides: str):
+    """Builds the tiny run and stops it at the first iteration of its second period."""
+    run = build_run(compose_config(*RUN, *overrides), run_dir)
+
+    def stop(metrics: dict[str, float]) -> None:
+        if metrics[names.LIFELONG_PERIOD] == 1:
+            run.request_stop()
+
+    with pytest.raises(RunInterrupted):
+        run.train(stop)
+    return run
+
+
 def test_csv_logs_every_metric_once_per_step(tmp_path):
     run = build_run(compose_config(*RUN, "logger=csv"), tmp_path)
     run.train()
@@ -82,14 +95,7 @@ def test_every_iteration_of_a_period_is_on_disk_when_its_checkpoint_is_written(
 
 def test_resumed_run_logs_each_step_once(tmp_path):
     """Stopped in the middle of the second period, then resumed: no CSV row appears twice."""
-    run = build_run(compose_config(*RUN, "logger=csv"), tmp_path)
-
-    def stop_mid_second_period(metrics: dict[str, float]) -> None:
-        if metrics[names.LIFELONG_PERIOD] == 1:
-            run.request_stop()
-
-    with pytest.raises(RunInterrupted):
-        run.train(stop_mid_second_period)
+    interrupt_in_the_second_period(tmp_path, "logger=csv")
     assert csv_steps(tmp_path, names.LIFELONG_NUM_CLUSTERS) == PERIOD_STEPS  # period 2 started
     resumed = build_run(compose_config(*RUN, "logger=csv", "resume=true"), tmp_path)
     assert resumed.resume()
@@ -120,14 +126,7 @@ def test_tensorboard_writes_event_files_with_the_metric_names(tmp_path):
 def test_resumed_tensorboard_run_shows_each_step_once(tmp_path):
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-    run = build_run(compose_config(*RUN, "logger=tensorboard"), tmp_path)
-
-    def stop_mid_second_period(metrics: dict[str, float]) -> None:
-        if metrics[names.LIFELONG_PERIOD] == 1:
-            run.request_stop()
-
-    with pytest.raises(RunInterrupted):
-        run.train(stop_mid_second_period)
+    run = interrupt_in_the_second_period(tmp_path, "logger=tensorboard")
     run.logger.close()
     resumed = build_run(compose_config(*RUN, "logger=tensorboard", "resume=true"), tmp_path)
     assert resumed.resume()

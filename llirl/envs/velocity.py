@@ -60,7 +60,6 @@ class VelocityTaskEnv(BatchedTaskEnv):
         m = self.num_rows
         self._finished = np.zeros(m, dtype=bool)
         self._elapsed = np.zeros(m, dtype=np.int64)
-        self._goal = self.task[:, 0].detach().cpu().double().numpy().copy()
 
     def default_task(self) -> torch.Tensor:
         low, high = self.velocity_range
@@ -70,10 +69,6 @@ class VelocityTaskEnv(BatchedTaskEnv):
         """Target velocities uniform in :attr:`velocity_range`."""
         low, high = self.velocity_range
         return UniformTaskSampler([low], [high])
-
-    def set_task(self, task: torch.Tensor, rows: torch.Tensor | None = None) -> None:
-        super().set_task(task, rows)
-        self._goal = self.task[:, 0].detach().cpu().double().numpy().copy()
 
     def _set_seed(self, seed: int | None) -> None:
         if seed is not None:
@@ -94,7 +89,8 @@ class VelocityTaskEnv(BatchedTaskEnv):
         Rows that had finished before the step get reward 0 and do not terminate again (the
         collector masks them); rows that terminate or reach the time limit are frozen.
         """
-        reward = self.alive_bonus - self.velocity_coef * np.abs(velocity - self._goal)
+        goal = self.task[:, 0].detach().to("cpu", torch.float64).numpy()
+        reward = self.alive_bonus - self.velocity_coef * np.abs(velocity - goal)
         finished, elapsed = self._finished, self._elapsed  # in place: no module __setattr__
         terminated = ~(healthy | finished)
         reward[finished] = 0.0

@@ -109,9 +109,9 @@ class ClusterInferenceHook(TrainerHookBase):
         A copied policy brings its optimiser state along (Adam's moments, for PPO), so the new
         cluster's learner continues exactly as the source's would; fresh weights start fresh.
         """
-        live_optimizer = None if self.optimizer is None else self.optimizer.state_dict()
         if not len(self.library) or self.new_policy_init == "from_last":
-            return self.actor.state_dict(), live_optimizer
+            live = None if self.optimizer is None else self.optimizer.state_dict()
+            return self.actor.state_dict(), live
         if self.new_policy_init == "from_best":
             # in log space: the old clusters' posteriors may all underflow next to the new one's
             best = int(torch.tensor(result.initial_log_posterior[: len(self.library)]).argmax())

@@ -54,6 +54,12 @@ def diagonal_normal_log_prob(
     return (-0.5 * z.pow(2) - log_scale - _LOG_SQRT_2PI).sum(-1)
 
 
+def diagonal_normal(loc: torch.Tensor, log_std: torch.Tensor) -> Independent:
+    """The diagonal Gaussian ``N(loc, exp(log_std)^2)`` as a ``torch.distributions`` object, the
+    form torchrl losses (``ClipPPOLoss``) read through a policy's ``get_dist``."""
+    return Independent(Normal(loc, log_std.exp().expand_as(loc)), 1)
+
+
 def sample_diagonal_normal(
     loc: torch.Tensor, log_std: torch.Tensor, generator: torch.Generator | None
 ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -130,8 +136,7 @@ class GaussianMLPActor(TensorDictModuleBase):
 
     def get_dist(self, tensordict: TensorDictBase) -> Independent:
         """The action distribution as a ``torch.distributions`` object (for torchrl losses)."""
-        loc = self.mean_net(tensordict.get(self.observation_key))
-        return Independent(Normal(loc, self.log_std.exp().expand_as(loc)), 1)
+        return diagonal_normal(self.mean_net(tensordict.get(self.observation_key)), self.log_std)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         loc = self.mean_net(tensordict.get(self.observation_key))

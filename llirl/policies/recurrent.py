@@ -16,9 +16,13 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torch import nn
-from torch.distributions import Independent, Normal
+from torch.distributions import Independent
 
-from llirl.policies.gaussian import diagonal_normal_log_prob, sample_diagonal_normal
+from llirl.policies.gaussian import (
+    diagonal_normal,
+    diagonal_normal_log_prob,
+    sample_diagonal_normal,
+)
 
 
 class RecurrentGaussianActor(TensorDictModuleBase):
@@ -89,8 +93,7 @@ class RecurrentGaussianActor(TensorDictModuleBase):
 
     def get_dist(self, tensordict: TensorDictBase) -> Independent:
         """The action distribution as a ``torch.distributions`` object (for torchrl losses)."""
-        loc = self.loc(tensordict.get(self.observation_key))
-        return Independent(Normal(loc, self.log_std.exp().expand_as(loc)), 1)
+        return diagonal_normal(self.loc(tensordict.get(self.observation_key)), self.log_std)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         action, log_prob = self.sample(tensordict.get(self.observation_key))

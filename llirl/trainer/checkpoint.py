@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from torchrl.record.loggers.tensorboard import TensorboardLogger
 
 from llirl.trainer.results import atomic_write_bytes
 
@@ -60,6 +61,22 @@ def load_checkpoint(run_dir: Path) -> dict[str, Any] | None:
             f"{CHECKPOINT_FORMAT}"
         )
     return state
+
+
+def rewind_logs(logger: Any, run_dir: Path, first_unfinished_step: int) -> None:
+    """Hides every logged step at or after ``first_unfinished_step`` (a resumed run redoes it).
+
+    CSV files are cut (:func:`trim_csv_scalars`); a TensorBoard logger gets a new writer whose
+    event file starts with a purge marker at that step, so TensorBoard drops the old events from
+    there on. W&B cannot take back what it received.
+    """
+    trim_csv_scalars(run_dir / "logs" / "scalars", first_unfinished_step)
+    if isinstance(logger, TensorboardLogger):
+        from torch.utils.tensorboard import SummaryWriter
+
+        old = logger.experiment
+        logger.experiment = SummaryWriter(log_dir=old.log_dir, purge_step=first_unfinished_step)
+        old.close()
 
 
 def trim_csv_scalars(scalars_dir: Path, first_unfinished_step: int) -> None:

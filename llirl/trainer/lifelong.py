@@ -23,7 +23,6 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from torchrl.envs import TransformedEnv
 from torchrl.record.loggers import Logger
-from torchrl.record.loggers.tensorboard import TensorboardLogger
 from torchrl.trainers import DefaultOptimizationStepper, Trainer
 
 from llirl.collectors.episodes import EpisodeCollector
@@ -37,9 +36,9 @@ from llirl.seeding import make_generator, seed_everything
 from llirl.trainer.checkpoint import (
     global_rng_state,
     load_checkpoint,
+    rewind_logs,
     save_checkpoint,
     set_global_rng_state,
-    trim_csv_scalars,
 )
 from llirl.trainer.hooks import IterationRecorder, PeriodClock
 from llirl.trainer.metrics import log_run_config
@@ -188,14 +187,7 @@ class LifelongRun:
         if state is None:
             return False
         self.load_state_dict(state)
-        first_step = self.state.periods_done * self.state.iterations
-        trim_csv_scalars(self.run_dir / "logs" / "scalars", first_step)
-        if isinstance(self.logger, TensorboardLogger):
-            from torch.utils.tensorboard import SummaryWriter
-
-            old = self.logger.experiment
-            self.logger.experiment = SummaryWriter(log_dir=old.log_dir, purge_step=first_step)
-            old.close()
+        rewind_logs(self.logger, self.run_dir, self.state.periods_done * self.state.iterations)
         return True
 
     def request_stop(self) -> None:
