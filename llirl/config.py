@@ -15,6 +15,15 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
+from llirl.choices import (
+    CANDIDATE_INITS,
+    EXPLORE_MODES,
+    LIKELIHOODS,
+    MIXTURES,
+    MODEL_OPTIMIZERS,
+    NEW_POLICY_INITS,
+    START_MODES,
+)
 from llirl.errors import ConfigError
 
 #: The paper's number of periods, used when neither ``schedule.num_periods`` nor a tasks file
@@ -166,6 +175,10 @@ _METHOD_RANGES: dict[str, tuple[Callable[[float], bool], str, bool]] = {
     "zeta": (lambda v: v >= 0, ">= 0 (inf for a new cluster every period)", False),
     "window": (lambda v: v >= 1, ">= 1", True),
     "sigma": (lambda v: v > 0, "> 0", False),
+    "min_sigma": (lambda v: v > 0, "> 0", False),
+    "num_features": (lambda v: v >= 0, ">= 0", True),
+    "lengthscale": (lambda v: v > 0, "> 0", False),
+    "prior_precision": (lambda v: v > 0, "> 0", False),
     "temperature": (lambda v: v > 0, "> 0", False),
     "model_lr": (lambda v: v > 0, "> 0", False),
     "model_batch_size": (lambda v: v >= 1, ">= 1", True),
@@ -185,10 +198,13 @@ _METHOD_RANGES: dict[str, tuple[Callable[[float], bool], str, bool]] = {
     "outer_lr": (lambda v: v > 0, "> 0", False),
 }
 _METHOD_CHOICES: dict[str, tuple[Any, ...]] = {
-    "likelihood": ("sum", "mean"),
-    "candidate_init": ("random", "copy_best"),
-    "model_optimizer": ("adam", "sgd"),
-    "new_policy_init": ("from_best", "from_last", "random"),
+    "mixture": MIXTURES,
+    "likelihood": LIKELIHOODS,
+    "explore": EXPLORE_MODES,
+    "candidate_init": CANDIDATE_INITS,
+    "model_optimizer": MODEL_OPTIMIZERS,
+    "new_policy_init": NEW_POLICY_INITS,
+    "start": START_MODES,
     "model": (None, "g1", "g2", "g3"),
 }
 
@@ -200,7 +216,10 @@ def _validate_method(cfg: DictConfig) -> None:
             key = f"method.{name}"
             if name == "zeta" and _get(cfg, key) == math.inf:
                 continue
-            if name == "explore_episodes" and _get(cfg, key) is None:
+            if (
+                name in ("explore_episodes", "lengthscale", "prior_precision")
+                and _get(cfg, key) is None
+            ):
                 continue
             check_range(cfg, key, test, allowed_range, integer=integer)
     for name, choices in _METHOD_CHOICES.items():

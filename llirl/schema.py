@@ -97,10 +97,16 @@ class CASchema:
 class LLIRLSchema:
     _target_: str = "llirl.methods.LLIRL"
     name: str = "llirl"
-    zeta: float = 1.0
-    window: int = 4
+    zeta: float = 1e-9
+    mixture: str = "conjugate"
+    num_features: int = 256
+    lengthscale: Optional[float] = None  # noqa: UP045
+    prior_precision: Optional[float] = None  # noqa: UP045
+    window: int = 1
     sigma: float = 0.25
-    likelihood: str = "sum"
+    min_sigma: float = 0.05
+    normalise: bool = True
+    likelihood: str = "episode"
     temperature: float = 1.0
     hard_counts: bool = False
     model: Optional[str] = None  # noqa: UP045
@@ -115,7 +121,9 @@ class LLIRLSchema:
     candidate_fit_epochs: int = 1
     holdout: float = 0.5
     explore_episodes: Optional[int] = None  # noqa: UP045
+    explore: str = "uniform"
     new_policy_init: str = "from_best"
+    start: str = "compare"
     keep_optimizer_state: bool = True
 
 

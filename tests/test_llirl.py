@@ -5,16 +5,19 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 import torch
+from sklearn.metrics import adjusted_rand_score
 from torchrl.envs import TransformedEnv
 from torchrl.trainers import DefaultOptimizationStepper, Trainer
 
 from llirl.collectors import EpisodeCollector
 from llirl.envs import NavigationEnv
 from llirl.methods import ClusterInferenceHook, PolicyLibrary, PolicyWriteBackHook
-from llirl.mixture import EnvModelMixture, build_windows
+from llirl.mixture import ConjugateEnvMixture, EnvModelMixture, build_windows
 from llirl.objectives import ReinforceLoss
 from llirl.policies import GaussianMLPActor, UniformPolicy
+from llirl.policies.exploration import ExplorationPolicy
 from llirl.trainer import IterationRecorder, LifelongState, PeriodClock, build_run
 from llirl.transforms import TaskSchedule
 from tests.conftest import TINY, compose_config
@@ -60,38 +63,47 @@ def test_outputs_and_records(tmp_path):
     assert [r["cluster"] for r in records] == s["assignments"]
 
 
-def _ari(a: list[int], b: list[int]) -> float:
-    """Adjusted Rand index (Hubert and Arabie)."""
-    from collections import Counter
-
-    def pairs(n: float) -> float:
-        return n * (n - 1) / 2
-
-    index = sum(pairs(v) for v in Counter(zip(a, b, strict=True)).values())
-    sa = sum(pairs(v) for v in Counter(a).values())
-    sb = sum(pairs(v) for v in Counter(b).values())
-    expected = sa * sb / pairs(len(a))
-    return (index - expected) / ((sa + sb) / 2 - expected)
+def _recurring(sites: torch.Tensor, periods: int, seed: int) -> tuple[torch.Tensor, list[int]]:
+    g = torch.Generator().manual_seed(seed)
+    rest = torch.randint(0, len(sites), (periods - len(sites),), generator=g)
+    truth = torch.cat([torch.arange(len(sites)), rest])
+    return sites[truth], truth.tolist()
 
 
-def test_four_revisited_sites_give_four_clusters():
-    g = torch.Generator().manual_seed(0)
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_four_revisited_sites_give_four_clusters(tmp_path, seed):
+    """The real configuration, uniform exploration: the clusters are the goal sites."""
     sites = torch.tensor([[0.3, 0.3], [-0.3, 0.3], [-0.3, -0.3], [0.3, -0.3]])
-    truth = torch.randint(0, 4, (20,), generator=g)
-    tasks = sites[truth] + 0.02 * torch.randn(20, 2, generator=g)
-    base = NavigationEnv("goal", batch_size=16)
-    schedule = TaskSchedule(tasks)
-    explorer = EpisodeCollector(
-        TransformedEnv(base, schedule),
-        UniformPolicy(-0.1, 0.1, 2, generator=torch.Generator().manual_seed(1)),
-    )
-    mixture = EnvModelMixture(16, 4, hidden=(64, 64), generator=torch.Generator().manual_seed(2))
-    found = []
-    for t in range(len(tasks)):
-        schedule.set_period(t)
-        found.append(mixture.infer(*build_windows(explorer.rollout(), "g1", 4)).cluster)
-    assert 3 <= mixture.num_clusters <= 5, found
-    assert _ari(found, truth.tolist()) >= 0.8, (found, truth.tolist())
+    tasks, truth = _recurring(sites, 12, seed)
+    np.save(tmp_path / "tasks.npy", tasks.numpy())
+    _, s = run(tmp_path, "method=llirl", f"schedule.tasks_file={tmp_path}/tasks.npy",
+               "schedule.num_periods=null", "train.iterations=1", "train.episodes=16",
+               f"seed={seed}")  # fmt: skip
+    assert s["num_clusters"] in (4, 5), s["assignments"]
+    assert adjusted_rand_score(truth, s["assignments"]) >= 0.8, (truth, s["assignments"])
+
+
+def test_a_stock_gym_environment_with_recurring_gravity():
+    """GymEnv("Pendulum-v1") with gravity set on the gym env; the mixture with its defaults."""
+    gym_env = pytest.importorskip("torchrl.envs").GymEnv("Pendulum-v1")
+    gym_env.set_seed(0)
+    truth = [0, 1, 2, 1, 0, 2, 2, 0, 1]
+    gravity = (2.0, 9.8, 16.0)
+    g = torch.Generator().manual_seed(0)
+
+    def uniform(td):
+        return td.set("action", 4 * torch.rand(1, generator=g) - 2)
+
+    mixture, found = None, []
+    for k in truth:
+        gym_env._env.unwrapped.g = gravity[k]
+        batch = torch.stack([gym_env.rollout(100, uniform, auto_reset=True) for _ in range(8)])
+        batch.set(("collector", "mask"), torch.ones(batch.shape, dtype=torch.bool))
+        x, y, episodes = build_windows(batch, "g2", 1, action_bounds=(-2.0, 2.0))
+        if mixture is None:
+            mixture = ConjugateEnvMixture(x.shape[1], y.shape[1])
+        found.append(mixture.infer(x, y, episodes).cluster)
+    assert adjusted_rand_score(truth, found) >= 0.8, found
 
 
 def test_no_look_ahead(tmp_path):
@@ -171,9 +183,9 @@ def test_hooks_on_a_stock_torchrl_trainer():
 def test_method_model_overrides_the_env_model(tmp_path):
     r = build_run(compose_config(*TINY, "method=llirl", *SMALL_MODELS, "method.model=g3"), tmp_path)
     assert r.method.kind == "g3"
-    assert r.method.mixture.out_dim == 4 * (1 + 2)  # h * (reward + next state)
-    r2 = build_run(compose_config(*TINY, "method=llirl", *SMALL_MODELS), tmp_path / "b")
-    assert r2.method.kind == "g1" and r2.method.mixture.out_dim == 4
+    assert r.method.mixture.out_dim == 1 + 2  # h = 1: reward and next state
+    r2 = build_run(compose_config(*TINY, "method=llirl_holdout", *SMALL_MODELS), tmp_path / "b")
+    assert r2.method.kind == "g1" and r2.method.mixture.out_dim == 4  # the paper's h = 4
 
 
 def test_a_copied_policy_brings_its_optimiser_state():
@@ -193,3 +205,33 @@ def test_a_copied_policy_brings_its_optimiser_state():
     stateless = PolicyLibrary(keep_optimizer_state=False)
     stateless.add(actor.state_dict(), opt.state_dict())
     assert stateless.optimizer_states == [None]
+
+
+def test_exploration_policies_leave_the_learners_random_stream_alone():
+    actor = GaussianMLPActor(2, 2, hidden=(8,), generator=torch.Generator().manual_seed(3))
+    uniform = UniformPolicy(-0.1, 0.1, 2, generator=torch.Generator().manual_seed(4))
+    own = actor.generator.get_state()
+    obs = torch.zeros(6, 2)
+    for mode in ("policy", "mixed"):
+        explore = ExplorationPolicy(
+            uniform, actor, mode=mode, generator=torch.Generator().manual_seed(5)
+        )
+        action, _ = explore.sample(obs)
+        assert torch.equal(actor.generator.get_state(), own)
+        assert actor.generator is not explore.generator
+    # mixed: uniform (inside the box) on the first half of the rows, the actor's on the rest
+    assert bool((action[:3].abs() <= 0.1).all()) and bool((action[3:].abs() > 0.1).any())
+    with pytest.raises(ValueError, match="explore must be one of"):
+        ExplorationPolicy(uniform, actor, mode="greedy")
+
+
+def test_policy_exploration_and_the_start_comparison_count_their_steps(tmp_path):
+    _, ca = run(tmp_path / "ca", "method=ca", "seed=2", "schedule.num_periods=3")
+    r, s = run(tmp_path / "ll", "method=llirl", "method.explore=mixed", "method.zeta=inf",
+               "method.new_policy_init=random", "seed=2", "schedule.num_periods=3")  # fmt: skip
+    records = r.method.records
+    assert records[0]["start"] == "cluster"  # nothing to compare with yet
+    compared = [rec for rec in records if rec["start_returns"] is not None]
+    assert len(compared) == 2 and all(len(rec["start_returns"]) == 2 for rec in compared)
+    explore_steps = sum(rec["explore_steps"] for rec in records)
+    assert s["env_steps"] == ca["env_steps"] + explore_steps

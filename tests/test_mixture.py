@@ -62,10 +62,16 @@ def test_crp_state_round_trip():
 class Constant(nn.Module):
     def __init__(self, value: list[float]) -> None:
         super().__init__()
-        self.value = torch.tensor(value)
+        self.value = nn.Parameter(torch.tensor(value))
 
     def forward(self, x):
         return self.value.expand(x.shape[0], -1)
+
+
+def _with_models(mix: EnvModelMixture, *models: nn.Module) -> EnvModelMixture:
+    for m in models:
+        mix._add(m)  # type: ignore[arg-type]
+    return mix
 
 
 def test_log_likelihood_by_hand():
@@ -74,13 +80,46 @@ def test_log_likelihood_by_hand():
     sigma = 0.5
     # squared errors to the constant prediction (0, 0): 1, 0, 0.5
     per_sample = [-se / (2 * sigma**2) - math.log(2 * math.pi * sigma**2) for se in (1, 0, 0.5)]
-    mix = EnvModelMixture(1, 2, sigma=sigma, likelihood="sum")
-    got = mix.log_likelihood(x, y, [Constant([0.0, 0.0]), Constant([1.0, 0.0])])
-    assert got[0].item() == pytest.approx(sum(per_sample))
-    mean = EnvModelMixture(1, 2, sigma=sigma, likelihood="mean", temperature=2.0)
-    assert mean.log_likelihood(x, y, [Constant([0.0, 0.0])])[0].item() == pytest.approx(
-        2.0 * sum(per_sample) / 3
+    raw = {"normalise": False}
+    mix = _with_models(EnvModelMixture(1, 2, sigma=sigma, likelihood="sum", **raw),
+                       Constant([0.0, 0.0]), Constant([1.0, 0.0]))  # fmt: skip
+    assert mix.log_likelihood(x, y)[0].item() == pytest.approx(sum(per_sample))
+    mean = _with_models(
+        EnvModelMixture(1, 2, sigma=sigma, likelihood="mean", temperature=2.0, **raw),
+        Constant([0.0, 0.0]),
     )
+    assert mean.log_likelihood(x, y)[0].item() == pytest.approx(2.0 * sum(per_sample) / 3)
+    # "episode": the mean over each episode's samples, summed over episodes
+    episode = _with_models(EnvModelMixture(1, 2, sigma=sigma, likelihood="episode", **raw),
+                           Constant([0.0, 0.0]))  # fmt: skip
+    got = episode.log_likelihood(x, y, torch.tensor([0, 0, 7]))[0].item()
+    assert got == pytest.approx((per_sample[0] + per_sample[1]) / 2 + per_sample[2])
+
+
+def test_batches_are_checked_and_cast():
+    mix = _with_models(EnvModelMixture(3, 2), Constant([0.0, 0.0]))
+    with pytest.raises(ValueError, match="in_dim=3"):
+        mix.log_likelihood(torch.zeros(4, 2), torch.zeros(4, 2))
+    with pytest.raises(ValueError, match="out_dim=2"):
+        mix.log_likelihood(torch.zeros(4, 3), torch.zeros(4, 1))
+    with pytest.raises(TypeError, match="floating-point"):
+        mix.log_likelihood(torch.zeros(4, 3, dtype=torch.long), torch.zeros(4, 2))
+    with pytest.raises(ValueError, match="4 and 5 samples"):
+        mix.log_likelihood(torch.zeros(4, 3), torch.zeros(5, 2))
+    as64 = mix.log_likelihood(torch.zeros(4, 3, dtype=torch.float64), torch.ones(4, 2).double())
+    assert torch.equal(as64, mix.log_likelihood(torch.zeros(4, 3), torch.ones(4, 2)))
+
+
+def test_score_changes_nothing():
+    mix = EnvModelMixture(2, 1, hidden=(16,), generator=torch.Generator().manual_seed(0))
+    with pytest.raises(ValueError, match="no cluster yet"):
+        mix.score(*_data(0.0)[:2])
+    mix.infer(*_data(0.0))
+    before = {k: v.clone() for k, v in mix.state_dict().items() if isinstance(v, torch.Tensor)}
+    result = mix.score(*_data(3.0, seed=4))
+    assert result.cluster == 0 and result.posterior == [1.0]
+    after = mix.state_dict()
+    assert all(torch.equal(v, after[k]) for k, v in before.items())
 
 
 def test_posterior_by_hand_and_in_log_space():
@@ -145,6 +184,7 @@ def test_mixture_state_round_trip():
     mix.infer(*_data(3.0, seed=1))
     other = EnvModelMixture(2, 1, hidden=(16,))
     other.load_state_dict(mix.state_dict())
+
     x, y, _ = _data(1.0, seed=5)
     assert other.num_clusters == mix.num_clusters
     assert torch.equal(other.log_likelihood(x, y), mix.log_likelihood(x, y))

@@ -1,7 +1,16 @@
-# LLIRL exactly as Algorithm 1 reads: the candidate is judged as initialised (random), no split.
+# LLIRL exactly as Algorithm 1 reads: raw units, constant sigma (eq. 11), the product over all
+# samples, uniform exploration, and the candidate judged as initialised (random weights, no split).
 defaults:
   - llirl
   - _self_
 name: llirl_literal
+mixture: mlp
+zeta: 1.0
+window: 4
+normalise: false
+likelihood: sum
+candidate_init: random
 candidate_fit_epochs: 0
 holdout: 0.0
+explore: uniform
+start: cluster

@@ -1,6 +1,7 @@
-# LLIRL with the tempered per-sample mean log-likelihood instead of eq. 11's sum.
+# The paper's MLP mixture (as llirl_holdout) with the tempered per-sample mean log-likelihood
+# instead of eq. 11's sum.
 defaults:
-  - llirl
+  - llirl_holdout
   - _self_
 name: llirl_mean
 likelihood: mean

@@ -11,7 +11,7 @@ from torchrl.trainers import DefaultOptimizationStepper, Trainer
 from llirl.collectors import EpisodeCollector
 from llirl.envs import NavigationEnv
 from llirl.methods import ClusterInferenceHook, PolicyLibrary, PolicyWriteBackHook
-from llirl.mixture import EnvModelMixture
+from llirl.mixture import ConjugateEnvMixture
 from llirl.objectives import ReinforceLoss
 from llirl.policies import GaussianMLPActor, UniformPolicy
 from llirl.trainer import IterationRecorder, LifelongState, PeriodClock
@@ -39,16 +39,27 @@ state = LifelongState(num_periods=periods, iterations=iterations)
 PeriodClock(state, schedule).register(trainer)
 IterationRecorder(state).register(trainer)
 
-window = 4  # h: the model sees 4 consecutive (s, a) pairs and predicts the 4 rewards (g1)
-mixture = EnvModelMixture(window * 4, window * 1, zeta=1.0)
+# The environment model g1 reads one step (s, a) = 4 numbers and predicts its reward. The
+# mixture's defaults (normalised data, evidence in episodes, zeta = 1e-9) need no tuning here.
+mixture = ConjugateEnvMixture(4, 1)
 library = PolicyLibrary()
 explorer = EpisodeCollector(env, UniformPolicy(-0.1, 0.1, 2))
 inference = ClusterInferenceHook(
-    mixture, library, actor, explorer, model="g1", window=window, optimizer=optimizer, state=state
+    mixture,
+    library,
+    actor,
+    explorer,
+    model="g1",
+    window=1,
+    optimizer=optimizer,
+    state=state,
+    action_bounds=(-0.1, 0.1),
 )
 inference.register(trainer)
 PolicyWriteBackHook(library, actor, optimizer).register(trainer)
 
 trainer.train()
-print("clusters per period:", [c + 1 for c in inference.assignments])
+found = [c + 1 for c in inference.assignments]
+print("clusters per period:", found)
+assert found == [1, 2, 1, 2], found  # the two goals, told apart and revisited
 print("mean return per period:", state.returns.mean(axis=1).round(2).tolist())

@@ -16,12 +16,29 @@ from typing import TYPE_CHECKING, Any
 
 from torchrl.trainers import TrainerHookBase
 
+from llirl.choices import (
+    EXPLORE_MODES,
+    MIXTURES,
+    START_MODES,
+    CandidateInit,
+    ExploreMode,
+    LikelihoodMode,
+    MixtureKind,
+    StartMode,
+)
 from llirl.collectors.episodes import EpisodeCollector
 from llirl.methods.base import LifelongMethod
 from llirl.methods.library import PolicyLibrary
-from llirl.methods.llirl_hooks import ClusterInferenceHook, NewPolicyInit, PolicyWriteBackHook
-from llirl.mixture.mixture import CandidateInit, EnvModelMixture, InferenceResult, LikelihoodMode
+from llirl.methods.llirl_hooks import (
+    ClusterInferenceHook,
+    NewPolicyInit,
+    PolicyComparison,
+    PolicyWriteBackHook,
+)
+from llirl.mixture.conjugate import ConjugateEnvMixture
+from llirl.mixture.mixture import EnvModelMixture, InferenceResult
 from llirl.mixture.models import MODEL_KINDS, output_dim
+from llirl.policies.exploration import ExplorationPolicy
 from llirl.policies.gaussian import UniformPolicy
 from llirl.seeding import make_generator
 from llirl.trainer import metrics as names
@@ -36,11 +53,19 @@ class LLIRL(LifelongMethod):
     """Lifelong incremental RL with online Bayesian inference.
 
     Keyword Args:
-        zeta: CRP concentration. Defaults to ``1.0``.
-        window: ``h``, consecutive steps per environment-model sample. Defaults to ``4``.
-        sigma: the Gaussian likelihood's constant standard deviation. Defaults to ``0.25``.
-        likelihood: ``"sum"`` (eq. 11) or ``"mean"`` (times ``temperature``). Defaults to
-            ``"sum"``.
+        zeta: CRP concentration. Defaults to ``1e-9``.
+        mixture: the environment models: ``"conjugate"`` (Bayesian linear regression on random
+            features, exact online posterior; :class:`ConjugateEnvMixture`) or ``"mlp"`` (the
+            paper's MLPs trained by EM; :class:`EnvModelMixture`). Defaults to ``"conjugate"``.
+        num_features, lengthscale, prior_precision: the conjugate models' random features and
+            weight prior (see :class:`ConjugateEnvMixture`).
+        window: ``h``, consecutive steps per environment-model sample. Defaults to ``1``.
+        sigma: the MLP models' constant Gaussian standard deviation. Defaults to ``0.25``.
+        min_sigma: the conjugate models' prior guess of the noise std, in normalised units.
+            Defaults to ``0.05``.
+        normalise: environment models on normalised inputs and targets. Defaults to ``True``.
+        likelihood: ``"episode"`` (one unit of evidence per episode), ``"sum"`` (eq. 11) or
+            ``"mean"`` (times ``temperature``). Defaults to ``"episode"``.
         temperature: scale of the ``"mean"`` log-likelihood. Defaults to ``1.0``.
         hard_counts: CRP counts of assignments rather than posterior sums. Defaults to ``False``.
         model: environment-model form (``g1``/``g2``/``g3``); ``None`` takes the env config's.
@@ -56,7 +81,12 @@ class LLIRL(LifelongMethod):
         explore_episodes: exploration batches (of ``m`` episodes) per period; ``None`` (the
             default) takes the environment config's ``explore_episodes`` (1 on navigation, 3 on
             locomotion, as in the authors' scripts).
+        explore: the behaviour policy of the exploration: ``"uniform"`` (the paper),
+            ``"policy"`` (the policy trained last) or ``"mixed"`` (half the episodes each).
         new_policy_init: ``"from_best"``, ``"from_last"`` or ``"random"``.
+        start: ``"cluster"`` (the paper: every period starts from the chosen cluster's policy)
+            or ``"compare"`` (one batch with it and one with the policy trained last; the period
+            starts from the better; see :class:`PolicyComparison`). Defaults to ``"compare"``.
         keep_optimizer_state: keep the learner's optimiser state per cluster.
     """
 
@@ -65,10 +95,16 @@ class LLIRL(LifelongMethod):
     def __init__(
         self,
         *,
-        zeta: float = 1.0,
-        window: int = 4,
+        zeta: float = 1e-9,
+        mixture: MixtureKind = "conjugate",
+        num_features: int = 256,
+        lengthscale: float | None = None,
+        prior_precision: float | None = None,
+        window: int = 1,
         sigma: float = 0.25,
-        likelihood: LikelihoodMode = "sum",
+        min_sigma: float = 0.05,
+        normalise: bool = True,
+        likelihood: LikelihoodMode = "episode",
         temperature: float = 1.0,
         hard_counts: bool = False,
         model: str | None = None,
@@ -83,15 +119,24 @@ class LLIRL(LifelongMethod):
         candidate_fit_epochs: int = 1,
         holdout: float = 0.5,
         explore_episodes: int | None = None,
+        explore: ExploreMode = "uniform",
         new_policy_init: NewPolicyInit = "from_best",
+        start: StartMode = "compare",
         keep_optimizer_state: bool = True,
     ) -> None:
         super().__init__()
         if model is not None and model not in MODEL_KINDS:
             raise ValueError(f"model must be one of {MODEL_KINDS} or null, got {model!r}")
+        if mixture not in MIXTURES:
+            raise ValueError(f"mixture must be one of {MIXTURES}, got {mixture!r}")
+        if start not in START_MODES:
+            raise ValueError(f"start must be one of {START_MODES}, got {start!r}")
+        if explore not in EXPLORE_MODES:
+            raise ValueError(f"explore must be one of {EXPLORE_MODES}, got {explore!r}")
         self.mixture_kwargs: dict[str, Any] = {
             "zeta": float(zeta),
             "sigma": float(sigma),
+            "normalise": bool(normalise),
             "likelihood": likelihood,
             "temperature": float(temperature),
             "hard_counts": bool(hard_counts),
@@ -106,10 +151,24 @@ class LLIRL(LifelongMethod):
             "holdout": float(holdout),
             "hidden": tuple(model_hidden),
         }
+        self.mixture_kind = mixture
+        self.conjugate_kwargs: dict[str, Any] = {
+            "zeta": float(zeta),
+            "likelihood": likelihood,
+            "temperature": float(temperature),
+            "hard_counts": bool(hard_counts),
+            "num_features": int(num_features),
+            "lengthscale": None if lengthscale is None else float(lengthscale),
+            "prior_precision": None if prior_precision is None else float(prior_precision),
+            "min_sigma": float(min_sigma),
+            "normalise": bool(normalise),
+        }
         self.window = int(window)
         self.model = model
         self.explore_episodes = None if explore_episodes is None else int(explore_episodes)
+        self.explore = explore
         self.new_policy_init = new_policy_init
+        self.start = start
         self.keep_optimizer_state = bool(keep_optimizer_state)
         self.records: list[dict[str, Any]] = []
 
@@ -123,20 +182,28 @@ class LLIRL(LifelongMethod):
         if self.explore_episodes is None:
             self.explore_episodes = int(run.cfg.env.get("explore_episodes", 1))
         seed = int(run.cfg.seed)
-        self.mixture = EnvModelMixture(
+        dims = (
             self.window * (env.obs_dim + env.act_dim),
             self.window * output_dim(kind, env.obs_dim),
-            generator=make_generator(seed, "models"),
-            device=env.device,
-            **self.mixture_kwargs,
         )
+        models = make_generator(seed, "models")
+        self.mixture: EnvModelMixture | ConjugateEnvMixture
+        if self.mixture_kind == "conjugate":
+            self.mixture = ConjugateEnvMixture(
+                *dims, generator=models, device=env.device, **self.conjugate_kwargs
+            )
+        else:
+            self.mixture = EnvModelMixture(
+                *dims, generator=models, device=env.device, **self.mixture_kwargs
+            )
         self.library = PolicyLibrary(keep_optimizer_state=self.keep_optimizer_state)
-        explorer = EpisodeCollector(
-            run.env,
-            UniformPolicy(
-                env.action_low, env.action_high, env.act_dim, generator=run.generators["explore"]
-            ),
+        uniform = UniformPolicy(
+            env.action_low, env.action_high, env.act_dim, generator=run.generators["explore"]
         )
+        behaviour = ExplorationPolicy(
+            uniform, run.actor, mode=self.explore, generator=run.generators["explore"]
+        )
+        explorer = EpisodeCollector(run.env, behaviour)
         self.inference = ClusterInferenceHook(
             self.mixture,
             self.library,
@@ -146,6 +213,10 @@ class LLIRL(LifelongMethod):
             window=self.window,
             explore_batches=self.explore_episodes,
             new_policy_init=self.new_policy_init,
+            action_bounds=(float(env.action_low), float(env.action_high)),
+            comparison=None
+            if self.start == "cluster"
+            else PolicyComparison(run.env, run.actor, generator=run.generators["explore"]),
             optimizer=run.optimizer,
             state=run.state,
             generator=make_generator(seed, "library", env.device),

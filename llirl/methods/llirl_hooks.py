@@ -11,24 +11,61 @@ policy back into the library. Both listen to the trainer's
 from __future__ import annotations
 
 import copy
+import math
 import time
 from collections.abc import Callable
-from typing import Any, Literal
+from typing import Any
 
 import torch
 from torch import nn
 from torchrl.trainers import Trainer, TrainerHookBase
 
+from llirl.choices import NEW_POLICY_INITS, NewPolicyInit
 from llirl.collectors.episodes import EpisodeCollector
 from llirl.errors import NumericalError
 from llirl.methods.library import PolicyLibrary
-from llirl.mixture.mixture import EnvModelMixture, InferenceResult
+from llirl.mixture.mixture import InferenceResult, Mixture
 from llirl.mixture.models import build_windows
+from llirl.policies.exploration import sampling_from
 from llirl.trainer.hooks import PeriodClock
 from llirl.trainer.state import LifelongState
 
-NewPolicyInit = Literal["from_best", "from_last", "random"]
-NEW_POLICY_INITS: tuple[str, ...] = ("from_best", "from_last", "random")
+
+class PolicyComparison:
+    """Measures how well a policy starts on the new environment: the mean return of one batch
+    of ``m`` episodes, run on a scratch copy of the actor, its noise from its own generator.
+
+    Args:
+        env: the (batched) environment of the period.
+        actor: the live actor; a copy of it runs the candidates, the actor itself is not touched.
+
+    Keyword Args:
+        generator: the generator of the candidates' action noise.
+    """
+
+    def __init__(
+        self, env: Any, actor: nn.Module, *, generator: torch.Generator | None = None
+    ) -> None:
+        self.scratch = copy.deepcopy(actor)
+        self.collector = EpisodeCollector(env, self.scratch)
+        self.generator = generator
+
+    def mean_return(self, policy: dict[str, torch.Tensor]) -> tuple[float, float, int]:
+        """``(mean undiscounted return, its standard error, env steps)`` of one batch with
+        these weights."""
+        self.scratch.load_state_dict(policy)
+        with sampling_from(self.scratch, self.generator):
+            batch = self.collector.rollout()
+        mask = batch.get(("collector", "mask"))
+        returns = (batch.get(("next", "reward")).squeeze(-1) * mask).sum(-1).double()
+        se = float(returns.std() / math.sqrt(returns.numel())) if returns.numel() > 1 else 0.0
+        return float(returns.mean()), se, int(mask.sum())
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"collector": self.collector.state_dict()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.collector.load_state_dict(state["collector"])
 
 
 class ClusterInferenceHook(TrainerHookBase):
@@ -49,6 +86,14 @@ class ClusterInferenceHook(TrainerHookBase):
             with, when copied): a copy of the old cluster with the highest
             posterior (``"from_best"``), of the policy trained last (``"from_last"``), or fresh
             weights (``"random"``). Defaults to ``"from_best"``.
+        comparison: with it, when the chosen cluster's policy is not the one trained last, one
+            batch of each is run and the period starts from the one with the higher return (for
+            a new cluster, clearly higher; see :meth:`_choose_start`); the cluster still receives
+            the trained policy at the period's end. A library should not cost more than it
+            gives: the policy CA would continue with stays a candidate. Its episodes count in
+            ``env_steps``. ``None``: always the cluster's policy (the paper).
+        action_bounds: ``(low, high)`` the environment clips actions to; the models see the
+            clipped actions (see :func:`~llirl.mixture.build_windows`).
         optimizer: the learner's optimiser, whose state follows the policies (see
             :class:`PolicyLibrary`).
         state: the run's state, whose ``env_steps`` the exploration steps are added to.
@@ -58,7 +103,7 @@ class ClusterInferenceHook(TrainerHookBase):
 
     def __init__(
         self,
-        mixture: EnvModelMixture,
+        mixture: Mixture,
         library: PolicyLibrary,
         actor: nn.Module,
         explorer: EpisodeCollector,
@@ -67,6 +112,8 @@ class ClusterInferenceHook(TrainerHookBase):
         window: int = 4,
         explore_batches: int = 1,
         new_policy_init: NewPolicyInit = "from_best",
+        action_bounds: tuple[float, float] | None = None,
+        comparison: PolicyComparison | None = None,
         optimizer: torch.optim.Optimizer | None = None,
         state: LifelongState | None = None,
         generator: torch.Generator | None = None,
@@ -81,6 +128,8 @@ class ClusterInferenceHook(TrainerHookBase):
         self.mixture, self.library, self.actor, self.explorer = mixture, library, actor, explorer
         self.model, self.window, self.explore_batches = model, int(window), int(explore_batches)
         self.new_policy_init = new_policy_init
+        self.action_bounds = action_bounds
+        self.comparison = comparison
         self.optimizer, self.state, self.generator = optimizer, state, generator
         self.on_result = on_result
         self.assignments: list[int] = []
@@ -95,7 +144,9 @@ class ClusterInferenceHook(TrainerHookBase):
         for b in range(self.explore_batches):
             batch = self.explorer.rollout()
             steps += int(batch.get(("collector", "mask")).sum())
-            x, y, ep = build_windows(batch, self.model, self.window)
+            x, y, ep = build_windows(
+                batch, self.model, self.window, action_bounds=self.action_bounds
+            )
             xs.append(x)
             ys.append(y)
             eps.append(ep + b * batch.shape[0])
@@ -121,6 +172,30 @@ class ClusterInferenceHook(TrainerHookBase):
         reset(self.generator)
         return fresh.state_dict(), None
 
+    def _choose_start(
+        self, cluster: int, last: int | None, expanded: bool
+    ) -> tuple[str, list[float] | None, int]:
+        """``("cluster" | "last", [return of the cluster's, of the last policy], env steps)``.
+
+        A revisited cluster starts from the better of the two. A new cluster's own policy is
+        only a copy of another environment's, so it is taken only when its return is higher by
+        more than one combined standard error; in doubt the last policy goes on, as CA's would.
+        """
+        if self.comparison is None or last is None:
+            return "cluster", None, 0
+        candidate = self.library.policies[cluster]
+        live = self.actor.state_dict()
+        if all(torch.equal(candidate[k], live[k]) for k in live):
+            return "cluster", None, 0
+        from_cluster, se_cluster, steps = self.comparison.mean_return(candidate)
+        from_last, se_last, more = self.comparison.mean_return(live)
+        doubt = math.hypot(se_cluster, se_last)
+        if expanded:
+            start = "cluster" if from_cluster > from_last + doubt else "last"
+        else:
+            start = "last" if from_last > from_cluster else "cluster"
+        return start, [from_cluster, from_last], steps + more
+
     def on_period_start(self, period: int) -> None:
         start = time.perf_counter()
         x, y, episodes, steps = self.explore()
@@ -128,9 +203,17 @@ class ClusterInferenceHook(TrainerHookBase):
             result = self.mixture.infer(x, y, episodes)
         except NumericalError as exc:
             raise NumericalError(exc.quantity, period + 1) from exc
+        last = self.library.active  # the cluster whose policy the actor holds, if any
         while len(self.library) < self.mixture.num_clusters:
             self.library.add(*self._new_policy(result))
-        self.library.load(result.cluster, self.actor, self.optimizer)
+        begin, start_returns, compare_steps = self._choose_start(
+            result.cluster, last, result.expanded
+        )
+        steps += compare_steps
+        if begin == "cluster":
+            self.library.load(result.cluster, self.actor, self.optimizer)
+        else:  # continue the live policy and its optimiser state; the cluster gets it back
+            self.library.active = result.cluster
         self.assignments.append(result.cluster)
         if self.state is not None:
             self.state.env_steps += steps
@@ -146,7 +229,11 @@ class ClusterInferenceHook(TrainerHookBase):
             "posterior": result.posterior,
             "updated_log_likelihood": result.updated_log_likelihood,
             "em_steps": result.em_steps,
+            "candidate_epochs": result.candidate_epochs,
+            "noise_std": result.noise_std,
             "num_samples": result.num_samples,
+            "start": begin,
+            "start_returns": start_returns,
             "explore_steps": steps,
             "inference_s": round(time.perf_counter() - start, 4),
         }
@@ -161,6 +248,7 @@ class ClusterInferenceHook(TrainerHookBase):
             "assignments": list(self.assignments),
             "generator": None if self.generator is None else self.generator.get_state(),
             "explorer": self.explorer.state_dict(),
+            "comparison": None if self.comparison is None else self.comparison.state_dict(),
         }
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
@@ -168,6 +256,8 @@ class ClusterInferenceHook(TrainerHookBase):
         if self.generator is not None and state_dict.get("generator") is not None:
             self.generator.set_state(state_dict["generator"])
         self.explorer.load_state_dict(state_dict["explorer"])
+        if self.comparison is not None and state_dict.get("comparison") is not None:
+            self.comparison.load_state_dict(state_dict["comparison"])
 
 
 class PolicyWriteBackHook(TrainerHookBase):

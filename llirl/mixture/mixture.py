@@ -7,6 +7,10 @@ by log-sum-exp), expansion when the candidate's posterior is the largest, EM (E-
 posterior with the updated models; M-step: a posterior-scaled gradient step on every model,
 eq. 18) until the posterior settles, and the identity ``l* = argmax`` of the updated likelihood.
 Only the current period's data is used, and it is not kept: the mixture is fully streaming.
+
+These are the paper's environment models (MLPs, a constant ``sigma``, gradient M-steps); the
+default of LLIRL is :class:`~llirl.mixture.conjugate.ConjugateEnvMixture`, whose likelihood is
+in the data's own units and whose expansion test does not depend on a fitting budget.
 """
 
 from __future__ import annotations
@@ -15,19 +19,25 @@ import copy
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
-from typing import Any, Literal
+from typing import Any, Protocol
 
 import torch
 from tensordict import TensorDict
 from torch import nn
 
+from llirl.choices import (
+    CANDIDATE_INITS,
+    LIKELIHOODS,
+    MODEL_OPTIMIZERS,
+    CandidateInit,
+    LikelihoodMode,
+    ModelOptimizer,
+)
 from llirl.errors import NumericalError
 from llirl.mixture.crp import CRPPrior
 from llirl.mixture.loss import MixtureMStepLoss
 from llirl.mixture.models import EnvModel
-
-LikelihoodMode = Literal["sum", "mean"]
-CandidateInit = Literal["random", "copy_best"]
+from llirl.mixture.normaliser import Normaliser
 
 #: Models whose posterior is below this get no M-step: their step would be this small anyway.
 MIN_POSTERIOR = 1e-6
@@ -48,15 +58,81 @@ class InferenceResult:
     num_clusters: int
     em_steps: int
     num_samples: int
+    candidate_epochs: int = 0
+    noise_std: list[float] | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+
+@dataclass
+class ScoreResult:
+    """A batch scored without changing the mixture (:meth:`EnvModelMixture.score`)."""
+
+    log_likelihood: list[float]
+    posterior: list[float]
+    cluster: int
+
+
+class Mixture(Protocol):
+    """What the LLIRL hooks need of a mixture: one :meth:`infer` per period, and its size."""
+
+    @property
+    def num_clusters(self) -> int: ...
+
+    def infer(
+        self, x: torch.Tensor, y: torch.Tensor, episodes: torch.Tensor | None = None
+    ) -> InferenceResult: ...
 
 
 def normalise_log(log_weights: torch.Tensor) -> torch.Tensor:
     """``softmax`` in float64: the posterior from log-prior plus log-likelihood."""
     w = log_weights.to(torch.float64)
     return torch.exp(w - torch.logsumexp(w, dim=0))
+
+
+def episode_sum(per_sample: torch.Tensor, episodes: torch.Tensor | None) -> torch.Tensor:
+    """``[L, N] -> [L]``: the mean over each episode's samples, summed over episodes (one
+    episode when ``episodes`` is ``None``)."""
+    if episodes is None:
+        return per_sample.mean(-1)
+    _, index = torch.unique(episodes, return_inverse=True)
+    count = torch.bincount(index).to(per_sample)
+    totals = per_sample.new_zeros(per_sample.shape[0], count.numel())
+    totals.index_add_(1, index, per_sample)
+    return (totals / count).sum(-1)
+
+
+def check_batch(
+    x: torch.Tensor,
+    y: torch.Tensor,
+    episodes: torch.Tensor | None,
+    in_dim: int,
+    out_dim: int,
+    device: torch.device,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+    """Refuses a batch of the wrong shape or kind, naming what is wrong; casts floats to float32
+    on ``device``."""
+    for name, value, width, setting in (("x", x, in_dim, "in_dim"), ("y", y, out_dim, "out_dim")):
+        if not isinstance(value, torch.Tensor):
+            raise TypeError(f"{name} must be a torch.Tensor, got {type(value).__name__}")
+        if not value.is_floating_point():
+            raise TypeError(f"{name} must hold floating-point values, got {value.dtype}")
+        if value.ndim != 2 or value.shape[-1] != width:
+            raise ValueError(
+                f"{name} must have shape [N, {setting}={width}], got {list(value.shape)}"
+            )
+    if x.shape[0] != y.shape[0]:
+        raise ValueError(f"x and y hold {x.shape[0]} and {y.shape[0]} samples")
+    if x.shape[0] == 0:
+        raise ValueError("no samples: the period's data holds no complete window")
+    if episodes is not None and tuple(episodes.shape) != (x.shape[0],):
+        raise ValueError(f"episodes must have shape [N={x.shape[0]}], got {list(episodes.shape)}")
+    x = x.detach().to(device, torch.float32)
+    y = y.detach().to(device, torch.float32)
+    if not (bool(torch.isfinite(x).all()) and bool(torch.isfinite(y).all())):
+        raise NumericalError("environment-model data (not finite)")
+    return x, y, None if episodes is None else episodes.detach().to(device)
 
 
 class EnvModelMixture(nn.Module):
@@ -70,7 +146,10 @@ class EnvModelMixture(nn.Module):
         zeta: CRP concentration, ``>= 0``. Defaults to ``1.0``.
         sigma: the constant standard deviation of the Gaussian likelihood. Defaults to ``0.25``.
         likelihood: ``"sum"``: the log of eq. 11's product over samples; ``"mean"``: the mean
-            per-sample log-likelihood times ``temperature``. Defaults to ``"sum"``.
+            per-sample log-likelihood times ``temperature``; ``"episode"``: the mean over each
+            episode's samples, summed over episodes. Defaults to ``"sum"``.
+        normalise: models on inputs and targets scaled by the first period's statistics
+            (``sigma`` is then in those units). Defaults to ``False`` (the paper's raw units).
         temperature: the scale of the ``"mean"`` log-likelihood. Defaults to ``1.0``.
         hard_counts: CRP counts of assignments instead of posterior sums. Defaults to ``False``.
         model_lr: ``beta``, the M-step learning rate. Defaults to ``1e-3``.
@@ -96,10 +175,11 @@ class EnvModelMixture(nn.Module):
         zeta: float = 1.0,
         sigma: float = 0.25,
         likelihood: LikelihoodMode = "sum",
+        normalise: bool = False,
         temperature: float = 1.0,
         hard_counts: bool = False,
         model_lr: float = 1e-3,
-        model_optimizer: Literal["adam", "sgd"] = "adam",
+        model_optimizer: ModelOptimizer = "adam",
         model_batch_size: int = 32,
         model_epochs: int = 1,
         em_steps: int = 5,
@@ -112,16 +192,16 @@ class EnvModelMixture(nn.Module):
         device: str | torch.device = "cpu",
     ) -> None:
         super().__init__()
-        if likelihood not in ("sum", "mean"):
-            raise ValueError(f"likelihood must be 'sum' or 'mean', got {likelihood!r}")
-        if candidate_init not in ("random", "copy_best"):
-            raise ValueError(
-                f"candidate_init must be 'random' or 'copy_best', got {candidate_init!r}"
-            )
+        choices = (
+            ("likelihood", likelihood, LIKELIHOODS),
+            ("candidate_init", candidate_init, CANDIDATE_INITS),
+            ("model_optimizer", model_optimizer, MODEL_OPTIMIZERS),
+        )
+        for name, choice, allowed in choices:
+            if choice not in allowed:
+                raise ValueError(f"{name} must be one of {allowed}, got {choice!r}")
         if not 0.0 <= holdout < 1.0:
             raise ValueError(f"holdout must be in [0, 1), got {holdout}")
-        if model_optimizer not in ("adam", "sgd"):
-            raise ValueError(f"model_optimizer must be 'adam' or 'sgd', got {model_optimizer!r}")
         for name, value in (("sigma", sigma), ("temperature", temperature), ("model_lr", model_lr)):
             if not (value > 0 and math.isfinite(value)):
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
@@ -142,6 +222,8 @@ class EnvModelMixture(nn.Module):
         self.device = torch.device(device)
         self.generator = generator if generator is not None else torch.Generator().manual_seed(0)
         self.prior = CRPPrior(zeta, hard_counts=hard_counts)
+        self.x_norm = Normaliser(self.in_dim, enabled=normalise)
+        self.y_norm = Normaliser(self.out_dim, enabled=normalise)
         self.models = nn.ModuleList()
         # Not registered as a child: it shares ``models``, whose weights belong to the mixture's
         # own state dict.
@@ -178,35 +260,59 @@ class EnvModelMixture(nn.Module):
     # -------------------------------------------------------------------------- inference
     @torch.no_grad()
     def log_likelihood(
-        self, x: torch.Tensor, y: torch.Tensor, models: Sequence[nn.Module] | None = None
+        self, x: torch.Tensor, y: torch.Tensor, episodes: torch.Tensor | None = None
     ) -> torch.Tensor:
-        """Predictive log-likelihood of ``(X, Y)`` under each model, ``[L]`` (float64).
+        """Predictive log-likelihood of ``(X, Y)`` under each model, ``[L]`` (float64); changes
+        nothing.
 
         ``"sum"`` is eq. 11 in log space, ``sum_i log N(y_i; g(x_i), sigma^2 I)``; ``"mean"`` is
-        the mean over samples times ``temperature``.
+        the mean over samples times ``temperature``; ``"episode"`` sums each episode's mean.
         """
-        models = list(self.models) if models is None else list(models)
-        return self._reduce(self.sample_log_likelihood(x, y, models))
+        x, y, episodes = check_batch(x, y, episodes, self.in_dim, self.out_dim, self.device)
+        xn, yn = self.x_norm(x), self.y_norm(y)
+        return self._reduce(self._sample_log_likelihood(xn, yn, list(self.models)), episodes)
+
+    def score(
+        self, x: torch.Tensor, y: torch.Tensor, episodes: torch.Tensor | None = None
+    ) -> ScoreResult:
+        """Which existing cluster a batch looks like, without changing the mixture.
+
+        The posterior is over the existing clusters only (the CRP's new-cluster mass left out).
+
+        Raises:
+            ValueError: the mixture has no cluster yet, or the batch has the wrong shape.
+        """
+        if not self.num_clusters:
+            raise ValueError("the mixture has no cluster yet: call infer() on a period first")
+        log_lik = self.log_likelihood(x, y, episodes)
+        posterior = self.posterior(log_lik, self.prior.log_prior()[: self.num_clusters])
+        return ScoreResult(log_lik.tolist(), posterior.tolist(), int(log_lik.argmax()))
 
     @torch.no_grad()
-    def sample_log_likelihood(
+    def _sample_log_likelihood(
         self, x: torch.Tensor, y: torch.Tensor, models: Sequence[nn.Module]
     ) -> torch.Tensor:
         """``log N(y_i; g_l(x_i), sigma^2 I)`` for every model and sample, ``[L, N]`` (float64)."""
-        if x.shape[0] == 0:
-            raise ValueError("no samples: the period's data holds no complete window")
         if not models:
             return torch.zeros(0, x.shape[0], dtype=torch.float64)
         rows = [self.loss_module.sample_log_likelihood(m, x, y) for m in models]
         return torch.stack(rows).to(torch.float64)
 
-    def _reduce(self, per_sample: torch.Tensor, keep: torch.Tensor | None = None) -> torch.Tensor:
+    def _reduce(
+        self,
+        per_sample: torch.Tensor,
+        episodes: torch.Tensor | None = None,
+        keep: torch.Tensor | None = None,
+    ) -> torch.Tensor:
         """Per-model log-likelihood from per-sample values (of the samples ``keep`` selects)."""
         if keep is not None:
             per_sample = per_sample[:, keep]
+            episodes = None if episodes is None else episodes[keep]
         if self.likelihood_mode == "sum":
             return per_sample.sum(-1)
-        return per_sample.mean(-1) * self.temperature
+        if self.likelihood_mode == "mean":
+            return per_sample.mean(-1) * self.temperature
+        return episode_sum(per_sample, episodes)
 
     def posterior(self, log_likelihood: torch.Tensor, log_prior: torch.Tensor) -> torch.Tensor:
         """The posterior over clusters (eq. 16), normalised by log-sum-exp."""
@@ -282,18 +388,21 @@ class EnvModelMixture(nn.Module):
                 > 0), the candidate is first fitted to the windows of the first episodes and the
                 expansion is decided on the held-out rest, so that the candidate stands for "a
                 new cluster that has seen data like this" rather than an untrained network, and
-                is judged on data it was not fitted to.
+                is judged on data it was not fitted to. It also defines the units of the
+                ``"episode"`` likelihood.
 
         Returns:
             The prior, likelihoods, posteriors, expansion and chosen cluster (0-based).
         """
-        if x.shape[0] == 0:
-            raise ValueError("no samples: the period's data holds no complete window")
+        x, y, episodes = check_batch(x, y, episodes, self.in_dim, self.out_dim, self.device)
+        self.x_norm.fit(x)
+        self.y_norm.fit(y)
+        x, y = self.x_norm(x), self.y_norm(y)
         log_prior = self.prior.log_prior()
         # Per-sample log-likelihoods of every model, kept through EM: a model that takes no
         # M-step keeps its values, so each E-step evaluates only the models that changed.
-        per_sample = self.sample_log_likelihood(x, y, list(self.models))
-        candidate = self.candidate(self._reduce(per_sample))
+        per_sample = self._sample_log_likelihood(x, y, list(self.models))
+        candidate = self.candidate(self._reduce(per_sample, episodes))
         masks = self.split(episodes)
         held_out = None if masks is None else masks[1]
         if masks is not None:
@@ -301,8 +410,8 @@ class EnvModelMixture(nn.Module):
             opt = self._optimizer_for(candidate)
             fit = masks[0]
             self._descend(loss, [opt], torch.ones(1), x[fit], y[fit], self.candidate_fit_epochs)
-        per_sample = torch.cat([per_sample, self.sample_log_likelihood(x, y, [candidate])])
-        log_lik = self._reduce(per_sample, held_out)
+        per_sample = torch.cat([per_sample, self._sample_log_likelihood(x, y, [candidate])])
+        log_lik = self._reduce(per_sample, episodes, held_out)
         initial_log = torch.log_softmax(log_lik + log_prior, dim=0)
         initial = initial_log.exp()
         expanded = int(initial.argmax()) == self.num_clusters  # the candidate is the most probable
@@ -312,11 +421,12 @@ class EnvModelMixture(nn.Module):
         per_sample = per_sample[:keep]
         posterior = self.posterior(log_lik[:keep], log_prior[:keep])
         steps = 0
-        updated = self._reduce(per_sample)
+        updated = self._reduce(per_sample, episodes)
         for steps in range(1, self.em_steps + 1):  # noqa: B007  (steps is reported)
             active = self.m_step(x, y, posterior)
-            per_sample[active] = self.sample_log_likelihood(x, y, [self.models[i] for i in active])
-            updated = self._reduce(per_sample)
+            models = [self.models[i] for i in active]
+            per_sample[active] = self._sample_log_likelihood(x, y, models)
+            updated = self._reduce(per_sample, episodes)
             new_posterior = self.posterior(updated, log_prior[:keep])
             moved = float((new_posterior - posterior).abs().max())
             posterior = new_posterior

@@ -28,7 +28,11 @@ def output_dim(kind: str, obs_dim: int) -> int:
 
 
 def build_windows(
-    batch: TensorDictBase, kind: str, window: int
+    batch: TensorDictBase,
+    kind: str,
+    window: int,
+    *,
+    action_bounds: tuple[float, float] | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Cuts a collected ``[m, T]`` batch into the model's inputs and targets.
 
@@ -37,6 +41,10 @@ def build_windows(
             ``("next", "observation")`` and ``("collector", "mask")``.
         kind: ``"g1"``, ``"g2"`` or ``"g3"``.
         window: ``h``, the number of consecutive steps in one sample.
+        action_bounds: ``(low, high)``: the actions are clipped to these before they enter the
+            inputs, so that the models see the action the environment applied (a Gaussian
+            policy's raw samples run far outside the box, and the clip is a kink no smooth model
+            should have to learn). ``None`` leaves them as recorded.
 
     Returns:
         ``(X [N, h * (obs_dim + act_dim)], Y [N, h * output_dim], episode [N])``: one row per
@@ -45,6 +53,8 @@ def build_windows(
     if window < 1:
         raise ValueError(f"window must be >= 1, got {window}")
     obs, act = batch.get("observation"), batch.get("action")
+    if action_bounds is not None:
+        act = act.clamp(*action_bounds)
     reward = batch.get(("next", "reward"))
     next_obs = batch.get(("next", "observation"))
     mask = batch.get(("collector", "mask"))

@@ -1,0 +1,456 @@
+"""``ConjugateEnvMixture``: the infinite mixture with Bayesian environment models, exact and online.
+
+Each cluster's environment model is a Bayesian linear regression on one fixed feature map shared
+by all clusters (a constant, the normalised inputs, and random Fourier features of them), with a
+normal-inverse-gamma prior: unknown weights, and an unknown noise variance per output that the
+data estimate. Such a model is summarised exactly by a few sufficient statistics
+(``n, Phi^T Phi, Phi^T Y, diag(Y^T Y)``), so that
+
+* a cluster's predictive likelihood of a period's data is a ratio of two marginal likelihoods in
+  closed form, the Bayesian answer to "how well does what this cluster has seen predict this",
+  in the data's own units and with the noise the cluster's own data calls for;
+* a *new* cluster's predictive is the prior's marginal likelihood: no candidate network is
+  fitted, so whether the data calls for a new cluster does not depend on a fitting budget, only
+  on the evidence and the CRP prior, where ``zeta`` acts as the concentration of a Dirichlet
+  process mixture;
+* the M-step of eq. 18 becomes exact: the period's statistics, weighted by the posterior, are
+  added to every cluster's. Nothing of the period's data is kept but those sums.
+
+The likelihood is counted in episodes by default (``likelihood="episode"``): the steps of one
+episode share the agent's path and the model's errors along it, so treating them as independent
+would make every small difference look like overwhelming evidence.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Literal, overload
+
+import torch
+from torch import nn
+
+from llirl.choices import LIKELIHOODS, LikelihoodMode
+from llirl.errors import NumericalError
+from llirl.mixture.crp import CRPPrior
+from llirl.mixture.mixture import (
+    MIN_POSTERIOR,
+    InferenceResult,
+    ScoreResult,
+    check_batch,
+    normalise_log,
+)
+from llirl.mixture.normaliser import Normaliser
+
+#: The candidates of the feature lengthscale and the prior precision that are not given: the pair
+#: with the largest marginal likelihood of the first period's data is kept for the run.
+LENGTHSCALES: tuple[float, ...] = (0.1, 0.2, 0.3, 0.5, 1.0, 2.0)
+PRIOR_PRECISIONS: tuple[float, ...] = (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
+#: The choice reads at most this many samples of the first period, spread over all of it.
+CHOICE_SAMPLES = 1024
+
+
+class RandomFeatures(nn.Module):
+    """``phi(z) = [1, z, sqrt(2 / K) cos(z W + b)]`` with ``W ~ N(0, 1 / (l^2 d))``.
+
+    The frequencies are scaled by the input width ``d`` so that ``lengthscale`` is relative to the
+    typical norm of a normalised input, whatever its width.
+
+    Args:
+        in_dim: the input width ``d``.
+        num_features: ``K``, the number of random Fourier features (``0``: a linear model).
+        lengthscale: ``l``.
+        generator: draws the frequencies and phases.
+    """
+
+    weight: torch.Tensor
+    phase: torch.Tensor
+    lengthscale: torch.Tensor
+
+    def __init__(
+        self,
+        in_dim: int,
+        num_features: int,
+        lengthscale: float,
+        *,
+        generator: torch.Generator | None = None,
+    ) -> None:
+        super().__init__()
+        weight = torch.randn(in_dim, num_features, generator=generator, dtype=torch.float64)
+        phase = torch.rand(num_features, generator=generator, dtype=torch.float64) * 2 * math.pi
+        self.register_buffer("weight", weight / math.sqrt(in_dim))
+        self.register_buffer("phase", phase)
+        self.register_buffer("lengthscale", torch.tensor(float(lengthscale), dtype=torch.float64))
+        self.in_dim, self.num_features = int(in_dim), int(num_features)
+
+    @property
+    def out_dim(self) -> int:
+        return 1 + self.in_dim + self.num_features
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        z = z.to(torch.float64)
+        ones = z.new_ones(z.shape[0], 1)
+        waves = torch.cos(z @ (self.weight / self.lengthscale) + self.phase)
+        waves = waves * math.sqrt(2.0 / max(self.num_features, 1))
+        return torch.cat([ones, z, waves], dim=-1)
+
+
+class ConjugateEnvMixture(nn.Module):
+    """A growing library of Bayesian environment models with a CRP prior.
+
+    Args:
+        in_dim: model input width, ``h * (obs_dim + act_dim)``.
+        out_dim: model output width.
+
+    Keyword Args:
+        zeta: CRP concentration, ``>= 0``; ``0`` keeps one cluster. Defaults to ``1e-9``: in the
+            ``"episode"`` units a new cluster then needs about 20 nats more evidence than an
+            old one, which the first visits of distinct tasks give many times over and
+            revisits rarely do (measured on six environments).
+        likelihood: ``"episode"`` (the log predictive times episodes / samples: one unit of
+            evidence per episode), ``"sum"`` (samples taken as independent, as eq. 11 does) or
+            ``"mean"`` (per sample, times ``temperature``). Defaults to ``"episode"``.
+        temperature: the scale of the ``"mean"`` log-likelihood. Defaults to ``1.0``.
+        hard_counts: CRP counts of assignments instead of posterior sums. Defaults to ``False``.
+        num_features: random Fourier features on top of the constant and the inputs. Defaults
+            to ``256``.
+        lengthscale: their lengthscale, relative to a normalised input's norm; ``None`` (the
+            default) chooses it from :data:`LENGTHSCALES` by the marginal likelihood of the first
+            period's data (empirical Bayes), so that it follows the environment.
+        prior_precision: ``alpha``, the weights' prior precision relative to the noise's;
+            ``None`` (the default) chooses it from :data:`PRIOR_PRECISIONS` in the same way.
+        min_sigma: the prior guess of the noise std, in normalised units (the inverse-gamma prior
+            has shape 1 and scale ``min_sigma^2``): errors this small count as noise. Defaults to
+            ``0.05``.
+        normalise: inputs and targets scaled by the first period's statistics. Defaults to
+            ``True``.
+        generator: draws the random features.
+        device: where the statistics live (they are float64). Defaults to ``"cpu"``.
+    """
+
+    count: torch.Tensor
+    gram: torch.Tensor
+    cross: torch.Tensor
+    square: torch.Tensor
+    evidence: torch.Tensor
+    noise: torch.Tensor
+
+    def __init__(
+        self,
+        in_dim: int,
+        out_dim: int,
+        *,
+        zeta: float = 1e-9,
+        likelihood: LikelihoodMode = "episode",
+        temperature: float = 1.0,
+        hard_counts: bool = False,
+        num_features: int = 256,
+        lengthscale: float | None = None,
+        prior_precision: float | None = None,
+        min_sigma: float = 0.05,
+        normalise: bool = True,
+        generator: torch.Generator | None = None,
+        device: str | torch.device = "cpu",
+    ) -> None:
+        super().__init__()
+        if likelihood not in LIKELIHOODS:
+            raise ValueError(f"likelihood must be one of {LIKELIHOODS}, got {likelihood!r}")
+        for name, value in (
+            ("temperature", temperature),
+            ("lengthscale", lengthscale),
+            ("prior_precision", prior_precision),
+            ("min_sigma", min_sigma),
+        ):
+            if value is not None and not (value > 0 and math.isfinite(value)):
+                raise ValueError(f"{name} must be finite and > 0, got {value}")
+        for name, count, low in (("in_dim", in_dim, 1), ("out_dim", out_dim, 1),
+                                 ("num_features", num_features, 0)):  # fmt: skip
+            if int(count) < low:
+                raise ValueError(f"{name} must be >= {low}, got {count}")
+        self.in_dim, self.out_dim = int(in_dim), int(out_dim)
+        self.likelihood_mode = likelihood
+        self.temperature = float(temperature)
+        self.choose_lengthscale = lengthscale is None
+        self.choose_precision = prior_precision is None
+        self.prior_precision = 1.0 if prior_precision is None else float(prior_precision)
+        self.min_sigma = float(min_sigma)
+        self.device = torch.device(device)
+        generator = generator if generator is not None else torch.Generator().manual_seed(0)
+        self.features = RandomFeatures(
+            in_dim, num_features, 1.0 if lengthscale is None else lengthscale, generator=generator
+        )
+        self.prior = CRPPrior(zeta, hard_counts=hard_counts)
+        self.x_norm = Normaliser(self.in_dim, enabled=normalise)
+        self.y_norm = Normaliser(self.out_dim, enabled=normalise)
+        f, d = self.features.out_dim, self.out_dim
+        f64 = torch.float64
+        self.register_buffer("count", torch.zeros(0, dtype=f64))
+        self.register_buffer("gram", torch.zeros(0, f, f, dtype=f64))
+        self.register_buffer("cross", torch.zeros(0, f, d, dtype=f64))
+        self.register_buffer("square", torch.zeros(0, d, dtype=f64))
+        # each cluster's log marginal likelihood of its own statistics, kept with them
+        self.register_buffer("evidence", torch.zeros(0, dtype=f64))
+        # each cluster's posterior-mean noise std (normalised units, mean over outputs)
+        self.register_buffer("noise", torch.zeros(0, dtype=f64))
+        self.to(self.device)
+
+    @property
+    def num_clusters(self) -> int:
+        return int(self.count.numel())
+
+    # ------------------------------------------------------------------------------ evidence
+    def _statistics(
+        self, x: torch.Tensor, y: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(n, Phi^T Phi, Phi^T Y, diag(Y^T Y))`` of a normalised batch."""
+        phi = self.features(self.x_norm(x))
+        yn = self.y_norm(y).to(torch.float64)
+        n = torch.tensor(float(x.shape[0]), dtype=torch.float64, device=phi.device)
+        return n, phi.T @ phi, phi.T @ yn, (yn * yn).sum(0)
+
+    @overload
+    def log_marginal(
+        self, n: torch.Tensor, gram: torch.Tensor, cross: torch.Tensor, square: torch.Tensor
+    ) -> torch.Tensor: ...
+
+    @overload
+    def log_marginal(
+        self,
+        n: torch.Tensor,
+        gram: torch.Tensor,
+        cross: torch.Tensor,
+        square: torch.Tensor,
+        *,
+        with_noise: Literal[True],
+    ) -> tuple[torch.Tensor, torch.Tensor]: ...
+
+    def log_marginal(
+        self,
+        n: torch.Tensor,
+        gram: torch.Tensor,
+        cross: torch.Tensor,
+        square: torch.Tensor,
+        *,
+        with_noise: bool = False,
+    ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
+        """The log marginal likelihood of data with these statistics, summed over outputs,
+        batched over leading dimensions (``n [...]``, ``gram [..., F, F]``, ...).
+
+        For each output: ``-n/2 log 2 pi + F/2 log alpha - 1/2 log|Lambda| + a0 log b0
+        - a_n log b_n + lgamma(a_n) - lgamma(a0)`` with ``Lambda = alpha I + Phi^T Phi``,
+        ``a_n = a0 + n / 2`` and ``b_n = b0 + (y^T y - y^T Phi Lambda^-1 Phi^T y) / 2``.
+        With ``with_noise``, also the posterior-mean noise std ``sqrt(b_n / a_n)`` averaged over
+        outputs.
+        """
+        f = gram.shape[-1]
+        alpha = self.prior_precision
+        a0, b0 = 1.0, self.min_sigma**2
+        eye = torch.eye(f, dtype=gram.dtype, device=gram.device)
+        precision = gram + alpha * eye
+        chol, info = torch.linalg.cholesky_ex(precision)
+        if bool((info != 0).any()):
+            raise NumericalError("environment-model precision (not positive definite)")
+        mean = torch.cholesky_solve(cross, chol)
+        logdet = 2 * torch.log(torch.diagonal(chol, dim1=-2, dim2=-1)).sum(-1)
+        fit = (cross * mean).sum(-2)
+        b_n = (b0 + 0.5 * (square - fit)).clamp_min(b0 * 1e-6)
+        a_n = a0 + 0.5 * n
+        per_output = (
+            -0.5 * n.unsqueeze(-1) * math.log(2 * math.pi)
+            + 0.5 * f * math.log(alpha)
+            - 0.5 * logdet.unsqueeze(-1)
+            + a0 * math.log(b0)
+            - a_n.unsqueeze(-1) * torch.log(b_n)
+            + torch.lgamma(a_n).unsqueeze(-1)
+            - math.lgamma(a0)
+        )
+        if with_noise:
+            return per_output.sum(-1), (b_n / a_n.unsqueeze(-1)).mean(-1).sqrt()
+        return per_output.sum(-1)
+
+    def _predictive(self, stats: tuple[torch.Tensor, ...]) -> torch.Tensor:
+        """``log p(D | cluster l)`` for the existing clusters and a new one, ``[L + 1]``."""
+        n, gram, cross, square = stats
+        new = self.log_marginal(n, gram, cross, square).view(1)
+        if not self.num_clusters:
+            return new
+        joint = self.log_marginal(self.count + n, self.gram + gram, self.cross + cross,
+                                  self.square + square)  # fmt: skip
+        return torch.cat([joint - self.evidence, new])
+
+    def _scale(self, num_samples: int, episodes: torch.Tensor | None) -> float:
+        """The factor turning a log predictive over samples into the configured units."""
+        if self.likelihood_mode == "sum":
+            return 1.0
+        if self.likelihood_mode == "mean":
+            return self.temperature / num_samples
+        episodes_seen = 1 if episodes is None else int(torch.unique(episodes).numel())
+        return episodes_seen / num_samples
+
+    def posterior(self, log_likelihood: torch.Tensor, log_prior: torch.Tensor) -> torch.Tensor:
+        """The posterior over clusters (eq. 16), normalised by log-sum-exp."""
+        return normalise_log(log_likelihood.to(torch.float64) + log_prior.to(torch.float64))
+
+    @torch.no_grad()
+    def log_likelihood(
+        self, x: torch.Tensor, y: torch.Tensor, episodes: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """The predictive log-likelihood of ``(X, Y)`` under each existing cluster, ``[L]``, in
+        the configured units; changes nothing."""
+        x, y, episodes = check_batch(x, y, episodes, self.in_dim, self.out_dim, self.device)
+        stats = self._statistics(x, y)
+        return self._predictive(stats)[: self.num_clusters] * self._scale(x.shape[0], episodes)
+
+    def score(
+        self, x: torch.Tensor, y: torch.Tensor, episodes: torch.Tensor | None = None
+    ) -> ScoreResult:
+        """Which existing cluster a batch looks like, without changing the mixture.
+
+        Raises:
+            ValueError: the mixture has no cluster yet, or the batch has the wrong shape.
+        """
+        if not self.num_clusters:
+            raise ValueError("the mixture has no cluster yet: call infer() on a period first")
+        log_lik = self.log_likelihood(x, y, episodes)
+        posterior = self.posterior(log_lik, self.prior.log_prior()[: self.num_clusters])
+        return ScoreResult(log_lik.tolist(), posterior.tolist(), int(posterior.argmax()))
+
+    def noise_std(self) -> torch.Tensor:
+        """Each cluster's posterior-mean noise std, averaged over outputs (normalised units)."""
+        return self.noise.clone()
+
+    def _choose_hyperparameters(self, x: torch.Tensor, y: torch.Tensor) -> None:
+        """Empirical Bayes on the first period: the lengthscale and prior precision that were
+        not given are set to the grid values of the largest marginal likelihood.
+
+        One eigendecomposition of ``Phi^T Phi`` per lengthscale serves every precision:
+        ``log|alpha I + G| = sum log(lambda_i + alpha)`` and the fit term is a weighted sum of
+        squares in the eigenbasis.
+        """
+        if not (self.choose_lengthscale or self.choose_precision):
+            return
+        lengthscales = (
+            LENGTHSCALES if self.choose_lengthscale else (float(self.features.lengthscale),)
+        )
+        precisions = torch.tensor(
+            PRIOR_PRECISIONS if self.choose_precision else (self.prior_precision,),
+            dtype=torch.float64,
+        )
+        a0, b0 = 1.0, self.min_sigma**2
+        if x.shape[0] > CHOICE_SAMPLES:
+            rows = torch.linspace(0, x.shape[0] - 1, CHOICE_SAMPLES, device=x.device).long()
+            x, y = x[rows], y[rows]
+        best = (-math.inf, lengthscales[0], float(precisions[0]))
+        for lengthscale in lengthscales:
+            self.features.lengthscale.fill_(lengthscale)
+            n, gram, cross, square = self._statistics(x, y)
+            eigenvalues, vectors = torch.linalg.eigh(gram)
+            projected = (vectors.T @ cross).pow(2)  # [F, D]
+            shifted = eigenvalues.clamp_min(0).unsqueeze(0) + precisions.unsqueeze(1)  # [A, F]
+            fit = (projected.unsqueeze(0) / shifted.unsqueeze(-1)).sum(1)  # [A, D]
+            b_n = (b0 + 0.5 * (square - fit)).clamp_min(b0 * 1e-6)
+            a_n = a0 + 0.5 * float(n)
+            f = gram.shape[-1]
+            values = (
+                -0.5 * float(n) * math.log(2 * math.pi)
+                + 0.5 * f * torch.log(precisions).unsqueeze(-1)
+                - 0.5 * torch.log(shifted).sum(-1, keepdim=True)
+                + a0 * math.log(b0)
+                - a_n * torch.log(b_n)
+                + math.lgamma(a_n)
+                - math.lgamma(a0)
+            ).sum(-1)
+            i = int(values.argmax())
+            if float(values[i]) > best[0]:
+                best = (float(values[i]), lengthscale, float(precisions[i]))
+        self.features.lengthscale.fill_(best[1])
+        self.prior_precision = best[2]
+
+    # -------------------------------------------------------------------------- inference
+    @torch.no_grad()
+    def infer(
+        self, x: torch.Tensor, y: torch.Tensor, episodes: torch.Tensor | None = None
+    ) -> InferenceResult:
+        """Algorithm 1, lines 3-17, for one period: the posterior over the clusters and a new
+        one, expansion when the new one is the most probable, the exact posterior-weighted
+        update of every cluster (the M-step), and the CRP counts.
+
+        Args:
+            x: the period's inputs ``[N, in_dim]``.
+            y: the period's targets ``[N, out_dim]``.
+            episodes: the episode of each sample ``[N]`` (for ``likelihood="episode"``; without
+                it the batch counts as one episode).
+
+        Returns:
+            The prior, likelihoods, posteriors, expansion and chosen cluster (0-based).
+        """
+        x, y, episodes = check_batch(x, y, episodes, self.in_dim, self.out_dim, self.device)
+        first = not self.x_norm.fitted and not self.num_clusters
+        self.x_norm.fit(x)
+        self.y_norm.fit(y)
+        if first:
+            self._choose_hyperparameters(x, y)
+        stats = self._statistics(x, y)
+        old = self.num_clusters
+        log_prior = self.prior.log_prior()
+        log_lik = self._predictive(stats) * self._scale(x.shape[0], episodes)
+        initial_log = torch.log_softmax(log_lik + log_prior, dim=0)
+        if not bool(torch.isfinite(initial_log).any()):
+            raise NumericalError("environment-model posterior")
+        expanded = int(initial_log.argmax()) == old
+        if expanded:
+            self.count = torch.cat([self.count, self.count.new_zeros(1)])
+            self.gram = torch.cat([self.gram, self.gram.new_zeros(1, *self.gram.shape[1:])])
+            self.cross = torch.cat([self.cross, self.cross.new_zeros(1, *self.cross.shape[1:])])
+            self.square = torch.cat([self.square, self.square.new_zeros(1, self.out_dim)])
+            self.evidence = torch.cat([self.evidence, self.evidence.new_zeros(1)])
+            self.noise = torch.cat([self.noise, self.noise.new_zeros(1)])
+            posterior = self.posterior(log_lik, log_prior)
+        else:
+            posterior = self.posterior(log_lik[:old], log_prior[:old])
+        if not bool(torch.isfinite(posterior).all()):
+            raise NumericalError("environment-model posterior")
+        # The M-step: the period's statistics, weighted by the posterior, join every cluster's
+        # (clusters below MIN_POSTERIOR are left as they are, as the MLP mixture leaves them).
+        n, gram, cross, square = stats
+        w = posterior.to(self.count)
+        active = torch.nonzero(w >= MIN_POSTERIOR).flatten()
+        for i in active.tolist():
+            self.count[i] += w[i] * n
+            self.gram[i] += w[i] * gram
+            self.cross[i] += w[i] * cross
+            self.square[i] += w[i] * square
+        evidence, noise = self.log_marginal(
+            self.count[active], self.gram[active], self.cross[active], self.square[active],
+            with_noise=True,
+        )  # fmt: skip
+        self.evidence[active], self.noise[active] = evidence, noise
+        cluster = int(posterior.argmax())
+        self.prior.observe(posterior)
+        kept = log_lik[: self.num_clusters]
+        return InferenceResult(
+            log_prior=log_prior.tolist(),
+            log_likelihood=log_lik.tolist(),
+            initial_log_posterior=initial_log.tolist(),
+            initial_posterior=initial_log.exp().tolist(),
+            expanded=expanded,
+            posterior=posterior.tolist(),
+            updated_log_likelihood=kept.tolist(),
+            cluster=cluster,
+            num_clusters=self.num_clusters,
+            em_steps=1,
+            num_samples=int(x.shape[0]),
+            noise_std=self.noise_std().tolist(),
+        )
+
+    # ------------------------------------------------------------------------------ state
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
+        for name in ("count", "gram", "cross", "square", "evidence", "noise"):  # sized by L
+            if prefix + name in state_dict:
+                setattr(self, name, state_dict[prefix + name].clone())
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
+
+    def get_extra_state(self) -> dict[str, Any]:
+        return {"num_clusters": self.num_clusters, "prior_precision": self.prior_precision}
+
+    def set_extra_state(self, state: dict[str, Any]) -> None:
+        self.prior_precision = float(state["prior_precision"])

@@ -1,0 +1,86 @@
+"""The behaviour policy of LLIRL's period-start exploration.
+
+The paper explores every new environment with a uniform policy. That sees the reward and the
+dynamics everywhere a little, and on tasks that differ only where the agent actually goes (a
+puddle across the path to the goal) it sees almost nothing that tells them apart. Exploring with
+the policy trained last sees exactly the places that matter for the agent, and a mix sees both.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+
+from llirl.choices import EXPLORE_MODES, ExploreMode
+from llirl.policies.gaussian import UniformPolicy
+
+
+@contextmanager
+def sampling_from(actor: Any, generator: torch.Generator | None) -> Iterator[None]:
+    """Lets ``actor`` draw its noise from ``generator`` for a while, so that exploring does not
+    move the random stream the learner's own rollouts draw from."""
+    if generator is None or not hasattr(actor, "generator"):
+        yield
+        return
+    own = actor.generator
+    setattr(actor, "generator", generator)  # noqa: B010  (a module attribute, not a submodule)
+    try:
+        yield
+    finally:
+        setattr(actor, "generator", own)  # noqa: B010
+
+
+class ExplorationPolicy(TensorDictModuleBase):
+    """Uniform actions, the live actor's actions, or uniform on the first half of the rows and
+    the actor's on the rest.
+
+    Args:
+        uniform: the uniform policy (it has its own generator).
+        actor: the live policy, as the learner left it at the end of the last period; it needs
+            a ``sample(observation) -> (action, log_prob)`` method.
+
+    Keyword Args:
+        mode: ``"uniform"`` (the paper), ``"policy"`` or ``"mixed"``. Defaults to ``"uniform"``.
+        generator: the generator the actor samples from while exploring.
+    """
+
+    def __init__(
+        self,
+        uniform: UniformPolicy,
+        actor: Any,
+        *,
+        mode: ExploreMode = "uniform",
+        generator: torch.Generator | None = None,
+    ) -> None:
+        super().__init__()
+        if mode not in EXPLORE_MODES:
+            raise ValueError(f"explore must be one of {EXPLORE_MODES}, got {mode!r}")
+        if mode != "uniform" and not callable(getattr(actor, "sample", None)):
+            raise TypeError(f"explore={mode!r} needs an actor with a sample(observation) method")
+        self.uniform, self.mode, self.generator = uniform, mode, generator
+        object.__setattr__(self, "actor", actor)  # not a child: the learner owns its weights
+        self.in_keys, self.out_keys = list(uniform.in_keys), list(uniform.out_keys)
+
+    @torch.no_grad()
+    def sample(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        if self.mode == "uniform":
+            return self.uniform.sample(observation)
+        with sampling_from(self.actor, self.generator):
+            action, log_prob = self.actor.sample(observation)
+        if self.mode == "mixed":
+            rows = observation.shape[0] // 2
+            u_action, u_log_prob = self.uniform.sample(observation[:rows])
+            action = torch.cat([u_action.to(action), action[rows:]])
+            log_prob = torch.cat([u_log_prob.to(log_prob), log_prob[rows:]])
+        return action, log_prob
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action, log_prob = self.sample(tensordict.get(self.in_keys[0]))
+        tensordict.set(self.out_keys[0], action)
+        tensordict.set(self.out_keys[1], log_prob)
+        return tensordict
