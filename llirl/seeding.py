@@ -13,7 +13,17 @@ import numpy as np
 import torch
 
 #: The purposes that own a generator; the order fixes the derived seeds, so only append.
-STREAMS = ("tasks", "policy", "explore", "randomize", "pretrain", "models", "library", "env")
+STREAMS = (
+    "tasks",
+    "policy",
+    "explore",
+    "randomize",
+    "pretrain",
+    "models",
+    "library",
+    "env",
+    "compare",
+)  # new streams go last: a child of the seed sequence depends only on its index
 
 
 def derive_seed(seed: int, stream: str) -> int:

@@ -235,3 +235,30 @@ def test_policy_exploration_and_the_start_comparison_count_their_steps(tmp_path)
     assert len(compared) == 2 and all(len(rec["start_returns"]) == 2 for rec in compared)
     explore_steps = sum(rec["explore_steps"] for rec in records)
     assert s["env_steps"] == ca["env_steps"] + explore_steps
+
+
+def test_zeta_sets_the_number_of_clusters_on_iid_goals():
+    """The cluster study's zetas on 20 i.i.d. goals, uniform exploration, the default mixture:
+    the number of clusters never falls as zeta grows, and zeta = 0 keeps one."""
+    from tests.test_presets import compose_with_hydra
+
+    cfg = compose_with_hydra("+experiment=cluster_study")
+    zetas = [float(z) for z in str(cfg.hydra.sweeper.params["method.zeta"]).split(",")]
+    base = NavigationEnv("goal", batch_size=16)
+    tasks = base.task_sampler().sample(20, torch.Generator().manual_seed(0))
+    schedule = TaskSchedule(tasks)
+    explorer = EpisodeCollector(
+        TransformedEnv(base, schedule),
+        UniformPolicy(-0.1, 0.1, 2, generator=torch.Generator().manual_seed(1)),
+    )
+    periods = []
+    for t in range(len(tasks)):
+        schedule.set_period(t)
+        periods.append(build_windows(explorer.rollout(), "g1", 1))
+    counts = []
+    for zeta in [*zetas, 1e-9]:
+        mixture = ConjugateEnvMixture(4, 1, zeta=zeta, generator=torch.Generator().manual_seed(2))
+        for x, y, episodes in periods:
+            mixture.infer(x, y, episodes)
+        counts.append(mixture.num_clusters)
+    assert counts[0] == 1 and counts == sorted(counts) and counts[-1] > counts[1], counts

@@ -5,21 +5,16 @@
 #   python -m pipelines.lifelong -m +experiment=cluster_study
 # Runs land in multirun/cluster_study/<date>_<time>/zeta_<zeta>/seed_<seed>/.
 #
-# zeta only shapes the clustering when the likelihood margins between models are on the scale of
-# log(zeta). The default `likelihood: sum` adds up hundreds of samples, so margins run to
-# thousands of nats and even zeta = 1e-300 leaves 8 clusters (seed 0); the study therefore uses
-# the per-sample mean log-likelihood (`likelihood: mean`, `temperature: 1`). Clusters measured on
-# seed 0 (the inference does not depend on the policy, so short runs give the same clusters):
-# zeta  0  0.001  0.002  0.005  0.01  0.012  0.013  0.014  0.015  0.016  0.017  0.0175-0.03  0.1 1
-# L     1      1      2      3     4      5      4      5      7      5      5            7    8 16
-# Between 0.01 and 0.02 the count is not monotone in zeta, and no zeta gave 6 on seed 0.
+# With the default likelihood (the conjugate models' evidence counted per episode) zeta acts as
+# the concentration of the CRP: the number of clusters grows with it, zeta = 0 is CA. Clusters
+# measured on seed 0 with this preset's settings and train.iterations=1 (with uniform
+# exploration the clusters do not depend on the policy):
+# zeta  0  1e-80..1e-35  1e-30  1e-25  1e-24  1e-23  3e-23  5e-23  1e-22  1e-21  1e-20  1e-9
+# L     1       1            2      3      4      5      6      -      8      9     11    31
 defaults:
   - override /env: navigation/goal
   - override /method: llirl
 
-method:
-  likelihood: mean            # per-sample mean log-likelihood times temperature
-  temperature: 1.0
 seed: 0
 schedule:
   num_periods: 50             # T
@@ -31,7 +26,7 @@ progress: false               # sweeps run unattended: summary.json and the logg
 hydra:
   sweeper:
     params:
-      method.zeta: 0,0.002,0.005,0.01,0.016,0.02  # L = 1, 2, 3, 4, 5, 7 on seed 0
+      method.zeta: 0,1e-30,1e-25,1e-24,1e-23,3e-23  # L = 1, 2, 3, 4, 5, 6 on seed 0
   sweep:
     dir: multirun/${hydra.runtime.choices.experiment}/${now:%Y-%m-%d_%H-%M-%S}
     subdir: zeta_${method.zeta}/seed_${seed}  # sweeping more keys? add them here

@@ -216,7 +216,9 @@ class LLIRL(LifelongMethod):
             action_bounds=(float(env.action_low), float(env.action_high)),
             comparison=None
             if self.start == "cluster"
-            else PolicyComparison(run.env, run.actor, generator=run.generators["explore"]),
+            else PolicyComparison(
+                run.env, run.actor, generator=make_generator(seed, "compare", env.device)
+            ),
             optimizer=run.optimizer,
             state=run.state,
             generator=make_generator(seed, "library", env.device),

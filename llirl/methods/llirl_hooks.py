@@ -40,7 +40,9 @@ class PolicyComparison:
         actor: the live actor; a copy of it runs the candidates, the actor itself is not touched.
 
     Keyword Args:
-        generator: the generator of the candidates' action noise.
+        generator: the generator of the candidates' action noise; a stream of its own, so that
+            comparing policies does not move the exploration's (and with uniform exploration the
+            clusters stay independent of the learner).
     """
 
     def __init__(
@@ -62,10 +64,13 @@ class PolicyComparison:
         return float(returns.mean()), se, int(mask.sum())
 
     def state_dict(self) -> dict[str, Any]:
-        return {"collector": self.collector.state_dict()}
+        generator = None if self.generator is None else self.generator.get_state()
+        return {"collector": self.collector.state_dict(), "generator": generator}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.collector.load_state_dict(state["collector"])
+        if self.generator is not None and state.get("generator") is not None:
+            self.generator.set_state(state["generator"])
 
 
 class ClusterInferenceHook(TrainerHookBase):
