@@ -38,6 +38,7 @@ from llirl.mixture.mixture import (
     ScoreResult,
     check_batch,
     normalise_log,
+    score_batch,
 )
 from llirl.mixture.normaliser import Normaliser
 
@@ -303,16 +304,9 @@ class ConjugateEnvMixture(nn.Module):
     def score(
         self, x: torch.Tensor, y: torch.Tensor, episodes: torch.Tensor | None = None
     ) -> ScoreResult:
-        """Which existing cluster a batch looks like, without changing the mixture.
-
-        Raises:
-            ValueError: the mixture has no cluster yet, or the batch has the wrong shape.
-        """
-        if not self.num_clusters:
-            raise ValueError("the mixture has no cluster yet: call infer() on a period first")
-        log_lik = self.log_likelihood(x, y, episodes)
-        posterior = self.posterior(log_lik, self.prior.log_prior()[: self.num_clusters])
-        return ScoreResult(log_lik.tolist(), posterior.tolist(), int(posterior.argmax()))
+        """Which existing cluster a batch looks like, without changing the mixture (see
+        :func:`~llirl.mixture.mixture.score_batch`)."""
+        return score_batch(self, x, y, episodes)
 
     def noise_std(self) -> torch.Tensor:
         """Each cluster's posterior-mean noise std, averaged over outputs (normalised units)."""
