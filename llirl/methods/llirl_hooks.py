@@ -234,7 +234,6 @@ class ClusterInferenceHook(TrainerHookBase):
             "posterior": result.posterior,
             "updated_log_likelihood": result.updated_log_likelihood,
             "em_steps": result.em_steps,
-            "candidate_epochs": result.candidate_epochs,
             "noise_std": result.noise_std,
             "num_samples": result.num_samples,
             "start": begin,

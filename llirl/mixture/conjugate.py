@@ -244,7 +244,6 @@ class ConjugateEnvMixture(nn.Module):
         """
         f = gram.shape[-1]
         alpha = self.prior_precision
-        a0, b0 = 1.0, self.min_sigma**2
         eye = torch.eye(f, dtype=gram.dtype, device=gram.device)
         precision = gram + alpha * eye
         chol, info = torch.linalg.cholesky_ex(precision)
@@ -253,20 +252,35 @@ class ConjugateEnvMixture(nn.Module):
         mean = torch.cholesky_solve(cross, chol)
         logdet = 2 * torch.log(torch.diagonal(chol, dim1=-2, dim2=-1)).sum(-1)
         fit = (cross * mean).sum(-2)
+        evidence, b_n, a_n = self._evidence(n, logdet, fit, square, f, torch.as_tensor(alpha))
+        if with_noise:
+            return evidence, (b_n / a_n.unsqueeze(-1)).mean(-1).sqrt()
+        return evidence
+
+    def _evidence(
+        self,
+        n: torch.Tensor,
+        logdet: torch.Tensor,
+        fit: torch.Tensor,
+        square: torch.Tensor,
+        f: int,
+        alpha: torch.Tensor,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(log marginal summed over outputs, b_n, a_n)`` from ``log|Lambda|`` ``[...]`` and
+        the fit term ``y^T Phi Lambda^-1 Phi^T y`` ``[..., D]`` (see :meth:`log_marginal`)."""
+        a0, b0 = 1.0, self.min_sigma**2
         b_n = (b0 + 0.5 * (square - fit)).clamp_min(b0 * 1e-6)
         a_n = a0 + 0.5 * n
         per_output = (
             -0.5 * n.unsqueeze(-1) * math.log(2 * math.pi)
-            + 0.5 * f * math.log(alpha)
+            + 0.5 * f * torch.log(alpha).to(logdet).unsqueeze(-1)
             - 0.5 * logdet.unsqueeze(-1)
             + a0 * math.log(b0)
             - a_n.unsqueeze(-1) * torch.log(b_n)
             + torch.lgamma(a_n).unsqueeze(-1)
             - math.lgamma(a0)
         )
-        if with_noise:
-            return per_output.sum(-1), (b_n / a_n.unsqueeze(-1)).mean(-1).sqrt()
-        return per_output.sum(-1)
+        return per_output.sum(-1), b_n, a_n
 
     def _predictive(self, stats: tuple[torch.Tensor, ...]) -> torch.Tensor:
         """``log p(D | cluster l)`` for the existing clusters and a new one, ``[L + 1]``."""
@@ -329,7 +343,6 @@ class ConjugateEnvMixture(nn.Module):
             PRIOR_PRECISIONS if self.choose_precision else (self.prior_precision,),
             dtype=torch.float64,
         )
-        a0, b0 = 1.0, self.min_sigma**2
         if x.shape[0] > CHOICE_SAMPLES:
             rows = torch.linspace(0, x.shape[0] - 1, CHOICE_SAMPLES, device=x.device).long()
             x, y = x[rows], y[rows]
@@ -341,18 +354,10 @@ class ConjugateEnvMixture(nn.Module):
             projected = (vectors.T @ cross).pow(2)  # [F, D]
             shifted = eigenvalues.clamp_min(0).unsqueeze(0) + precisions.unsqueeze(1)  # [A, F]
             fit = (projected.unsqueeze(0) / shifted.unsqueeze(-1)).sum(1)  # [A, D]
-            b_n = (b0 + 0.5 * (square - fit)).clamp_min(b0 * 1e-6)
-            a_n = a0 + 0.5 * float(n)
-            f = gram.shape[-1]
-            values = (
-                -0.5 * float(n) * math.log(2 * math.pi)
-                + 0.5 * f * torch.log(precisions).unsqueeze(-1)
-                - 0.5 * torch.log(shifted).sum(-1, keepdim=True)
-                + a0 * math.log(b0)
-                - a_n * torch.log(b_n)
-                + math.lgamma(a_n)
-                - math.lgamma(a0)
-            ).sum(-1)
+            logdet = torch.log(shifted).sum(-1)  # [A]
+            values, _, _ = self._evidence(
+                n.expand(len(precisions)), logdet, fit, square, gram.shape[-1], precisions
+            )
             i = int(values.argmax())
             if float(values[i]) > best[0]:
                 best = (float(values[i]), lengthscale, float(precisions[i]))
@@ -378,7 +383,7 @@ class ConjugateEnvMixture(nn.Module):
             The prior, likelihoods, posteriors, expansion and chosen cluster (0-based).
         """
         x, y, episodes = check_batch(x, y, episodes, self.in_dim, self.out_dim, self.device)
-        first = not self.x_norm.fitted and not self.num_clusters
+        first = self.prior.periods_seen == 0
         self.x_norm.fit(x)
         self.y_norm.fit(y)
         if first:

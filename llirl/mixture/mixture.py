@@ -58,7 +58,6 @@ class InferenceResult:
     num_clusters: int
     em_steps: int
     num_samples: int
-    candidate_epochs: int = 0
     noise_std: list[float] | None = None
 
     def as_dict(self) -> dict[str, Any]:
