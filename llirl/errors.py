@@ -40,3 +40,24 @@ class NumericalError(RuntimeError):
 
 class RunInterrupted(Exception):
     """The run was asked to stop (SIGINT or SIGTERM) and stopped after an iteration."""
+
+
+class MissingKeyError(KeyError):
+    """A batch lacks entries a piece reads (a ``KeyError`` whose text is the plain message).
+
+    Args:
+        who: the piece that reads them.
+        missing: the missing keys, as written (``"action"``, ``("next", "reward")``).
+        present: the keys the batch has.
+    """
+
+    def __init__(self, who: str, missing: list[str], present: list[str]) -> None:
+        self.who, self.missing = who, missing
+        self.message = (
+            f"{who} needs the batch entries {', '.join(missing)}; the batch has "
+            f"{', '.join(present) or 'none'}"
+        )
+        super().__init__(self.message)
+
+    def __str__(self) -> str:
+        return self.message

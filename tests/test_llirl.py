@@ -194,7 +194,7 @@ def test_a_copied_policy_brings_its_optimiser_state():
     actor(torch.ones(1, 3)).sum().backward()
     opt.step()
     library = PolicyLibrary()
-    library.add(actor.state_dict(), opt.state_dict())
+    library.add(actor.state_dict(), PolicyLibrary.share(actor, opt))
     library.add(actor.state_dict())  # fresh weights come with a fresh optimiser
     fresh = torch.optim.Adam(actor.parameters(), lr=1e-3)
     library.load(0, actor, fresh)
@@ -203,7 +203,7 @@ def test_a_copied_policy_brings_its_optimiser_state():
     library.load(1, actor, fresh)
     assert not fresh.state
     stateless = PolicyLibrary(keep_optimizer_state=False)
-    stateless.add(actor.state_dict(), opt.state_dict())
+    stateless.add(actor.state_dict(), PolicyLibrary.share(actor, opt))
     assert stateless.optimizer_states == [None]
 
 

@@ -39,3 +39,7 @@ PeriodClock(state, schedule).register(trainer)
 IterationRecorder(state).register(trainer)
 trainer.train()
 print("mean return per period:", state.returns.mean(axis=1).round(2).tolist())
+# Every iteration of every period was recorded, and the last period ran on the last goal.
+assert state.periods_done == periods and not torch.isnan(torch.from_numpy(state.returns)).any()
+assert torch.equal(base.task[0], schedule.tasks[-1]), (base.task[0], schedule.tasks[-1])
+print("periods done:", state.periods_done, "of", periods)

@@ -25,6 +25,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.collectors import BaseCollector
 from torchrl.envs import EnvBase, TransformedEnv
 
+from llirl.collectors.layout import as_episodes
 from llirl.envs.batched import BatchedTaskEnv
 from llirl.transforms.task_schedule import TaskSchedule
 
@@ -40,11 +41,19 @@ def _reset_only(env: EnvBase) -> BatchedTaskEnv | None:
     return None
 
 
+def _horizon(env: EnvBase) -> int | None:
+    """The time limit of one of the project's envs (possibly transformed), else ``None``."""
+    base = env.base_env if isinstance(env, TransformedEnv) else env
+    return base.horizon if isinstance(base, BatchedTaskEnv) else None
+
+
 class EpisodeCollector(BaseCollector):
     """Yields batches of complete episodes, one row of the environment per episode.
 
     Args:
-        env: a batched environment, ``batch_size=[m]``.
+        env: a batched environment, ``batch_size=[m]`` (one of the project's, or any torchrl
+            env such as ``SerialEnv`` / ``ParallelEnv``, rolled out through its ``rollout``), or
+            an unbatched one (``batch_size=[]``), which gives one episode per batch.
         policy: a module reading ``"observation"`` and writing ``"action"``. When it has a
             ``sample(observation) -> (action, log_prob)`` method, the fast path uses it. A policy
             with ``history = k > 1`` gets the window of the last ``k`` observations instead
@@ -53,7 +62,8 @@ class EpisodeCollector(BaseCollector):
 
     Keyword Args:
         total_batches: how many batches the iterator yields; ``None`` for no end.
-        max_steps: the rollout length cap. Defaults to the environment's ``horizon``.
+        max_steps: the rollout length cap. Defaults to the environment's ``horizon``; needed
+            for other environments.
     """
 
     def __init__(
@@ -65,17 +75,23 @@ class EpisodeCollector(BaseCollector):
         max_steps: int | None = None,
     ) -> None:
         super().__init__()
-        if env.batch_size.numel() < 1 or len(env.batch_size) != 1:
-            raise ValueError(f"EpisodeCollector needs a 1-D batched env, got {env.batch_size}")
+        if len(env.batch_size) > 1 or env.batch_size.numel() < 1:
+            raise ValueError(
+                "EpisodeCollector runs one episode per row of a 1-D batched env (or one per "
+                f"batch on an unbatched env), got batch_size {list(env.batch_size)}"
+            )
+        self.unbatched = len(env.batch_size) == 0
         self.env = env
         self.policy = policy
         self._fast_env = _reset_only(env)
-        horizon = getattr(self._fast_env or env, "horizon", None)
+        horizon = None if max_steps is not None else _horizon(env)
         self.max_steps = int(max_steps if max_steps is not None else horizon or 0)
         if self.max_steps < 1:
-            raise ValueError("max_steps must be given for environments without a horizon")
+            raise ValueError(
+                f"max_steps must be given for a {type(env).__name__}: it has no horizon"
+            )
         self.total_batches = total_batches
-        self.num_rows = int(env.batch_size[0])
+        self.num_rows = 1 if self.unbatched else int(env.batch_size[0])
         self.total_frames = (
             -1 if total_batches is None else int(total_batches) * self.num_rows * self.max_steps
         )
@@ -166,6 +182,8 @@ class EpisodeCollector(BaseCollector):
         data = self.env.rollout(
             self.max_steps, self.policy, break_when_any_done=False, break_when_all_done=True
         )
+        if self.unbatched:
+            data = data.unsqueeze(0)
         done = data.get(("next", "done")).squeeze(-1)
         # A step is valid when no earlier step of its row was done.
         mask = (done.cumsum(1) - done.long()) == 0
@@ -201,7 +219,11 @@ class EpisodeCollector(BaseCollector):
 
 
 def episode_returns(batch: TensorDictBase) -> torch.Tensor:
-    """Undiscounted return of each episode (row) of a collected batch, ``[m]``."""
-    reward = batch.get(("next", "reward")).squeeze(-1)
-    mask = batch.get(("collector", "mask"))
+    """Undiscounted return of each episode of a collected batch, ``[E]``: of each row of an
+    ``[m, T]`` masked batch, of each trajectory of any other layout (see
+    :func:`~llirl.collectors.layout.as_episodes`; an episode cut by the batch's ends counts
+    the part in the batch)."""
+    episodes = as_episodes(batch)
+    reward = episodes.get(("next", "reward")).squeeze(-1)
+    mask = episodes.get(("collector", "mask"))
     return (reward * mask).sum(-1)

@@ -14,6 +14,28 @@ def _clone(state: dict[str, Any]) -> dict[str, Any]:
             for k, v in state.items()}  # fmt: skip
 
 
+#: The optimiser's state of each of a module's parameters, in ``module.parameters()`` order
+#: (``None`` where it has none yet): a module's share of an optimiser that may hold others too.
+OptimizerShare = list[dict[str, Any] | None]
+
+
+def _parameters_in(module: nn.Module, optimizer: torch.optim.Optimizer) -> list[nn.Parameter]:
+    """``module``'s parameters, checked to be trained by ``optimizer``."""
+    trained = {id(p) for group in optimizer.param_groups for p in group["params"]}
+    params = list(module.parameters())
+    missing = [name for name, p in module.named_parameters() if id(p) not in trained]
+    if missing:
+        raise ValueError(
+            f"the optimiser does not train the library's module parameters {missing}: build "
+            "it over (at least) the module the library swaps"
+        )
+    return params
+
+
+def _copy_state(state: dict[str, Any] | None) -> dict[str, Any] | None:
+    return None if state is None else _clone(state)
+
+
 class PolicyLibrary:
     """Stores ``theta_l`` for every cluster ``l`` and swaps them in and out of the live actor.
 
@@ -21,51 +43,77 @@ class PolicyLibrary:
     chosen cluster's weights into it (:meth:`load`), and at the period's end it copies them back
     (:meth:`store`). :attr:`active` is the cluster whose policy is in the actor.
 
+    The module swapped is whatever is passed as ``actor``: the policy alone, or several modules
+    (``nn.ModuleList([actor, critic])``) that should follow the clusters together. Only that
+    module's share of the optimiser's state moves with it: an optimiser that also trains a
+    critic the library does not swap keeps the critic's state (Adam's moments and step count)
+    exactly as the learner left it.
+
     Args:
         keep_optimizer_state: store the optimiser's state with each policy and restore it with
-            the policy; otherwise the optimiser state is cleared at every load. Defaults to
-            ``True``.
+            the policy; otherwise the policy's optimiser state is cleared at every load.
+            Defaults to ``True``.
     """
 
     def __init__(self, *, keep_optimizer_state: bool = True) -> None:
         self.keep_optimizer_state = bool(keep_optimizer_state)
         self.policies: list[dict[str, torch.Tensor]] = []
-        self.optimizer_states: list[dict[str, Any] | None] = []
+        self.optimizer_states: list[OptimizerShare | None] = []
         self.active: int | None = None
 
     def __len__(self) -> int:
         return len(self.policies)
 
+    @staticmethod
+    def share(actor: nn.Module, optimizer: torch.optim.Optimizer) -> OptimizerShare:
+        """A copy of ``actor``'s share of ``optimizer``'s state (see :data:`OptimizerShare`)."""
+        return [_copy_state(optimizer.state.get(p)) for p in _parameters_in(actor, optimizer)]
+
     def add(
         self,
         policy_state: dict[str, torch.Tensor],
-        optimizer_state: dict[str, Any] | None = None,
+        optimizer_state: OptimizerShare | None = None,
     ) -> int:
-        """Adds a cluster's policy and the optimiser state it starts with (``None``: fresh);
-        returns its index."""
+        """Adds a cluster's policy and the optimiser share it starts with (``None``: fresh, see
+        :meth:`share`); returns its index."""
+        if optimizer_state is not None and not isinstance(optimizer_state, list):
+            raise TypeError(
+                "optimizer_state is a module's share of the optimiser state "
+                "(PolicyLibrary.share(actor, optimizer)), not an optimiser state_dict"
+            )
         self.policies.append(_clone(policy_state))
         keep = self.keep_optimizer_state and optimizer_state is not None
-        self.optimizer_states.append(copy.deepcopy(optimizer_state) if keep else None)
+        self.optimizer_states.append(
+            [_copy_state(s) for s in optimizer_state] if keep and optimizer_state else None
+        )
         return len(self.policies) - 1
 
     def load(self, cluster: int, actor: nn.Module, optimizer: torch.optim.Optimizer | None) -> None:
-        """Puts cluster ``cluster``'s policy (and optimiser state) into the live actor."""
+        """Puts cluster ``cluster``'s policy (and its optimiser share) into the live actor."""
         actor.load_state_dict(self.policies[cluster])
         if optimizer is not None:
+            params = _parameters_in(actor, optimizer)
             saved = self.optimizer_states[cluster] if self.keep_optimizer_state else None
-            if saved is not None:
-                optimizer.load_state_dict(saved)
-            else:
-                optimizer.state.clear()
+            states = saved if saved is not None else [None] * len(params)
+            if len(states) != len(params):
+                raise ValueError(
+                    f"cluster {cluster}'s optimiser share has {len(states)} parameters, the "
+                    f"module {len(params)}"
+                )
+            for param, state in zip(params, states, strict=True):
+                if state is None:
+                    optimizer.state.pop(param, None)
+                else:
+                    optimizer.state[param] = _clone(state)
         self.active = cluster
 
     def store(self, actor: nn.Module, optimizer: torch.optim.Optimizer | None) -> None:
-        """Writes the live actor (and optimiser state) back to the active cluster."""
+        """Writes the live actor (and its optimiser share) back to the active cluster."""
         if self.active is None:
             raise RuntimeError("no active cluster: load one before storing")
         self.policies[self.active] = _clone(actor.state_dict())
         if optimizer is not None and self.keep_optimizer_state:
-            self.optimizer_states[self.active] = copy.deepcopy(optimizer.state_dict())
+            self.optimizer_states[self.active] = self.share(actor, optimizer)
 
     def state_dict(self) -> dict[str, Any]:
         return {

@@ -17,15 +17,19 @@ from collections.abc import Callable
 from typing import Any
 
 import torch
+from tensordict import TensorDictBase
+from tensordict.utils import NestedKey
 from torch import nn
+from torchrl.collectors import BaseCollector
 from torchrl.trainers import Trainer, TrainerHookBase
 
 from llirl.choices import NEW_POLICY_INITS, NewPolicyInit
-from llirl.collectors.episodes import EpisodeCollector
+from llirl.collectors.episodes import EpisodeCollector, episode_returns
+from llirl.collectors.layout import MASK_KEY, as_episodes, require_keys
 from llirl.errors import NumericalError
-from llirl.methods.library import PolicyLibrary
+from llirl.methods.library import OptimizerShare, PolicyLibrary
 from llirl.mixture.mixture import InferenceResult, Mixture
-from llirl.mixture.models import build_windows
+from llirl.mixture.models import WINDOW_KEYS, build_windows
 from llirl.policies.exploration import sampling_from
 from llirl.trainer.hooks import PeriodClock
 from llirl.trainer.state import LifelongState
@@ -58,10 +62,9 @@ class PolicyComparison:
         self.scratch.load_state_dict(policy)
         with sampling_from(self.scratch, self.generator):
             batch = self.collector.rollout()
-        mask = batch.get(("collector", "mask"))
-        returns = (batch.get(("next", "reward")).squeeze(-1) * mask).sum(-1).double()
+        returns = episode_returns(batch).double()
         se = float(returns.std() / math.sqrt(returns.numel())) if returns.numel() > 1 else 0.0
-        return float(returns.mean()), se, int(mask.sum())
+        return float(returns.mean()), se, int(batch.get(MASK_KEY).sum())
 
     def state_dict(self) -> dict[str, Any]:
         generator = None if self.generator is None else self.generator.get_state()
@@ -81,7 +84,11 @@ class ClusterInferenceHook(TrainerHookBase):
         library: the policy library (one entry per cluster).
         actor: the live policy the learner trains; it must support ``load_state_dict`` and,
             for ``new_policy_init="random"``, ``reset_parameters(generator)``.
-        explorer: a collector running the uniform exploration policy on the same environment.
+        explorer: where the exploration batches come from, on the same environment: an
+            :class:`~llirl.collectors.EpisodeCollector` (``rollout()``), any torchrl collector
+            (``next()``; give it ``reset_at_each_iter=True`` when it shares the env with the
+            training collector), or a callable returning a batch. Any layout a torchrl
+            collector writes (see :func:`~llirl.collectors.layout.as_episodes`).
 
     Keyword Args:
         model: the environment-model form, ``"g1"``, ``"g2"`` or ``"g3"``.
@@ -104,6 +111,7 @@ class ClusterInferenceHook(TrainerHookBase):
         state: the run's state, whose ``env_steps`` the exploration steps are added to.
         generator: the generator of fresh policy weights.
         on_result: called with ``(period, result, record)`` after each inference.
+        mask_key: where a padded exploration batch keeps its mask of valid steps.
     """
 
     def __init__(
@@ -111,7 +119,7 @@ class ClusterInferenceHook(TrainerHookBase):
         mixture: Mixture,
         library: PolicyLibrary,
         actor: nn.Module,
-        explorer: EpisodeCollector,
+        explorer: EpisodeCollector | BaseCollector | Callable[[], TensorDictBase],
         *,
         model: str,
         window: int = 4,
@@ -123,6 +131,7 @@ class ClusterInferenceHook(TrainerHookBase):
         state: LifelongState | None = None,
         generator: torch.Generator | None = None,
         on_result: Callable[[int, InferenceResult, dict[str, Any]], None] | None = None,
+        mask_key: NestedKey = MASK_KEY,
     ) -> None:
         if new_policy_init not in NEW_POLICY_INITS:
             raise ValueError(
@@ -130,6 +139,11 @@ class ClusterInferenceHook(TrainerHookBase):
             )
         if explore_batches < 1:
             raise ValueError(f"explore_batches must be >= 1, got {explore_batches}")
+        if not (isinstance(explorer, BaseCollector) or callable(explorer)):
+            raise TypeError(
+                "explorer must be a torchrl collector or a callable returning a batch, got "
+                f"{type(explorer).__name__}"
+            )
         self.mixture, self.library, self.actor, self.explorer = mixture, library, actor, explorer
         self.model, self.window, self.explore_batches = model, int(window), int(explore_batches)
         self.new_policy_init = new_policy_init
@@ -137,37 +151,50 @@ class ClusterInferenceHook(TrainerHookBase):
         self.comparison = comparison
         self.optimizer, self.state, self.generator = optimizer, state, generator
         self.on_result = on_result
+        self.mask_key = mask_key
         self.assignments: list[int] = []
 
     def register(self, trainer: Trainer, name: str = "cluster_inference") -> None:
         trainer.register_module(name, self)
         PeriodClock.of(trainer).add_listener(self)
 
+    def _draw(self) -> TensorDictBase:
+        explorer = self.explorer
+        if isinstance(explorer, EpisodeCollector):
+            return explorer.rollout()
+        if isinstance(explorer, BaseCollector):
+            return explorer.next()
+        return explorer()
+
     def explore(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, int]:
         """Runs the exploration batches; returns ``(X, Y, episode ids, env steps)``."""
-        xs, ys, eps, steps = [], [], [], 0
-        for b in range(self.explore_batches):
-            batch = self.explorer.rollout()
-            steps += int(batch.get(("collector", "mask")).sum())
+        xs, ys, eps, steps, offset = [], [], [], 0, 0
+        for _ in range(self.explore_batches):
+            batch = self._draw()
+            require_keys(batch, WINDOW_KEYS, "ClusterInferenceHook's exploration batch")
+            episodes = as_episodes(batch, mask_key=self.mask_key)
+            steps += int(episodes.get(MASK_KEY).sum())
             x, y, ep = build_windows(
-                batch, self.model, self.window, action_bounds=self.action_bounds
+                episodes, self.model, self.window, action_bounds=self.action_bounds
             )
             xs.append(x)
             ys.append(y)
-            eps.append(ep + b * batch.shape[0])
+            eps.append(ep + offset)
+            offset += episodes.shape[0]
         return torch.cat(xs), torch.cat(ys), torch.cat(eps), steps
 
     def _new_policy(
         self, result: InferenceResult
-    ) -> tuple[dict[str, torch.Tensor], dict[str, Any] | None]:
+    ) -> tuple[dict[str, torch.Tensor], OptimizerShare | None]:
         """A new cluster's policy and the optimiser state its learner continues from.
 
         A copied policy brings its optimiser state along (Adam's moments, for PPO), so the new
         cluster's learner continues exactly as the source's would; fresh weights start fresh.
         """
         if not len(self.library) or self.new_policy_init == "from_last":
-            live = None if self.optimizer is None else self.optimizer.state_dict()
-            return self.actor.state_dict(), live
+            if self.optimizer is None:
+                return self.actor.state_dict(), None
+            return self.actor.state_dict(), self.library.share(self.actor, self.optimizer)
         if self.new_policy_init == "from_best":
             # in log space: the old clusters' posteriors may all underflow next to the new one's
             best = int(torch.tensor(result.initial_log_posterior[: len(self.library)]).argmax())
@@ -247,11 +274,15 @@ class ClusterInferenceHook(TrainerHookBase):
     def on_period_end(self, period: int) -> None:
         return None
 
+    def _explorer_state(self) -> Any:
+        state_dict = getattr(self.explorer, "state_dict", None)
+        return None if state_dict is None else state_dict()
+
     def state_dict(self) -> dict[str, Any]:
         return {
             "assignments": list(self.assignments),
             "generator": None if self.generator is None else self.generator.get_state(),
-            "explorer": self.explorer.state_dict(),
+            "explorer": self._explorer_state(),
             "comparison": None if self.comparison is None else self.comparison.state_dict(),
         }
 
@@ -259,7 +290,8 @@ class ClusterInferenceHook(TrainerHookBase):
         self.assignments = list(state_dict["assignments"])
         if self.generator is not None and state_dict.get("generator") is not None:
             self.generator.set_state(state_dict["generator"])
-        self.explorer.load_state_dict(state_dict["explorer"])
+        if state_dict.get("explorer") is not None and hasattr(self.explorer, "load_state_dict"):
+            self.explorer.load_state_dict(state_dict["explorer"])
         if self.comparison is not None and state_dict.get("comparison") is not None:
             self.comparison.load_state_dict(state_dict["comparison"])
 

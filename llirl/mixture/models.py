@@ -12,12 +12,21 @@ from typing import Literal
 
 import torch
 from tensordict import TensorDictBase
+from tensordict.utils import NestedKey
 from torch import nn
 
+from llirl.collectors.layout import MASK_KEY, as_episodes, require_keys
 from llirl.policies.gaussian import mlp
 
 ModelKind = Literal["g1", "g2", "g3"]
 MODEL_KINDS: tuple[str, ...] = ("g1", "g2", "g3")
+#: The entries :func:`build_windows` reads (besides the layout's mask or trajectory marks).
+WINDOW_KEYS: tuple[NestedKey, ...] = (
+    "observation",
+    "action",
+    ("next", "reward"),
+    ("next", "observation"),
+)
 
 
 def output_dim(kind: str, obs_dim: int) -> int:
@@ -33,18 +42,22 @@ def build_windows(
     window: int,
     *,
     action_bounds: tuple[float, float] | None = None,
+    mask_key: NestedKey = MASK_KEY,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Cuts a collected ``[m, T]`` batch into the model's inputs and targets.
+    """Cuts a collected batch into the model's inputs and targets.
 
     Args:
-        batch: a collector batch with ``observation``, ``action``, ``("next", "reward")``,
-            ``("next", "observation")`` and ``("collector", "mask")``.
+        batch: a collector batch with ``observation``, ``action``, ``("next", "reward")`` and
+            ``("next", "observation")``, in any layout a torchrl collector writes: ``[m, T]``
+            with a mask at ``mask_key``, or flat / ``[B, T]`` split on trajectory ids or done
+            flags (see :func:`~llirl.collectors.layout.as_episodes`).
         kind: ``"g1"``, ``"g2"`` or ``"g3"``.
         window: ``h``, the number of consecutive steps in one sample.
         action_bounds: ``(low, high)``: the actions are clipped to these before they enter the
             inputs, so that the models see the action the environment applied (a Gaussian
             policy's raw samples run far outside the box, and the clip is a kink no smooth model
             should have to learn). ``None`` leaves them as recorded.
+        mask_key: where a padded batch keeps its mask. Defaults to ``("collector", "mask")``.
 
     Returns:
         ``(X [N, h * (obs_dim + act_dim)], Y [N, h * output_dim], episode [N])``: one row per
@@ -52,6 +65,8 @@ def build_windows(
     """
     if window < 1:
         raise ValueError(f"window must be >= 1, got {window}")
+    require_keys(batch, WINDOW_KEYS, "build_windows")
+    batch = as_episodes(batch, mask_key=mask_key)
     obs, act = batch.get("observation"), batch.get("action")
     if action_bounds is not None:
         act = act.clamp(*action_bounds)

@@ -18,6 +18,7 @@ from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
 from torchrl.trainers import Trainer, TrainerHookBase
 
+from llirl.collectors.layout import MASK_KEY, as_episodes, is_padded, require_keys, scatter_back
 from llirl.errors import NumericalError
 from llirl.objectives.reinforce import discounted_reward_to_go
 
@@ -150,9 +151,22 @@ class LinearBaselineAdvantage(TrainerHookBase):
 
     def __call__(self, batch: TensorDictBase) -> TensorDictBase:
         keys = self.keys
-        obs = batch.get(keys["observation"])
-        mask = batch.get(keys["mask"])
-        reward = batch.get(keys["reward"]).squeeze(-1) * mask.to(obs.dtype)
+        require_keys(batch, [keys["observation"], keys["reward"]], "LinearBaselineAdvantage")
+        padded = is_padded(batch, keys["mask"])
+        episodes = as_episodes(batch, mask_key=keys["mask"], keep_index=not padded)
+        value, advantage = self._advantage(episodes)
+        if not padded:  # another layout: the values go back to the batch's own steps
+            value, advantage = (scatter_back(v, episodes, batch) for v in (value, advantage))
+        batch.set(keys["value"], value.unsqueeze(-1))
+        batch.set(keys["advantage"], advantage.unsqueeze(-1))
+        return batch
+
+    def _advantage(self, episodes: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(value, advantage)``, ``[E, T]`` each, of a padded batch."""
+        keys = self.keys
+        obs = episodes.get(keys["observation"])
+        mask = episodes.get(MASK_KEY)
+        reward = episodes.get(keys["reward"]).squeeze(-1) * mask.to(obs.dtype)
         if self.baseline is None:
             self.baseline = LinearFeatureBaseline(obs.shape[-1], self.reg_coeff).to(obs.device)
         returns = discounted_reward_to_go(reward, self.gamma)
@@ -165,9 +179,7 @@ class LinearBaselineAdvantage(TrainerHookBase):
             mean = (advantage * valid).sum() / count
             std = (((advantage - mean) * valid).pow(2).sum() / count).sqrt()
             advantage = (advantage - mean) / (std + 1e-8) * valid
-        batch.set(keys["value"], value.unsqueeze(-1))
-        batch.set(keys["advantage"], advantage.unsqueeze(-1))
-        return batch
+        return value, advantage
 
     def register(self, trainer: Trainer, name: str = "linear_baseline_advantage") -> None:
         trainer.register_module(name, self)

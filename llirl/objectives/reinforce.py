@@ -13,8 +13,11 @@ from typing import Any
 
 import torch
 from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import ProbabilisticTensorDictSequential
 from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
+
+from llirl.collectors.layout import MASK_KEY, as_episodes, require_keys
 
 
 def discounted_reward_to_go(reward: torch.Tensor, gamma: float) -> torch.Tensor:
@@ -62,7 +65,12 @@ class ReinforceLoss(LossModule):
 
     Args:
         actor: a policy with ``log_prob(observation, action)``, e.g.
-            :class:`~llirl.policies.GaussianMLPActor`.
+            :class:`~llirl.policies.GaussianMLPActor`, or a stock torchrl
+            ``ProbabilisticActor`` (its ``get_dist``; a per-dimension log-probability is summed
+            over the action's last dimension).
+
+    The batch may come in any collector layout (see :func:`~llirl.collectors.layout.as_episodes`):
+    the reward-to-go is summed inside each episode.
 
     Keyword Args:
         gamma: the discount factor, in ``(0, 1]``. Defaults to ``0.99``.
@@ -112,13 +120,21 @@ class ReinforceLoss(LossModule):
     def out_keys(self) -> list[NestedKey]:
         return ["loss_objective"]
 
+    def _log_prob(self, tensordict: TensorDictBase) -> torch.Tensor:
+        keys = self.tensor_keys
+        action = tensordict.get(keys.action)
+        if isinstance(self.actor, ProbabilisticTensorDictSequential):
+            log_prob = self.actor.get_dist(tensordict).log_prob(action)
+            return log_prob.sum(-1) if log_prob.shape == action.shape else log_prob
+        return self.actor.log_prob(tensordict.get(keys.observation), action)
+
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         keys = self.tensor_keys
-        mask = tensordict.get(keys.mask)
+        require_keys(tensordict, [keys.observation, keys.action, keys.reward], "ReinforceLoss")
+        tensordict = as_episodes(tensordict, mask_key=keys.mask)
+        mask = tensordict.get(MASK_KEY)
         reward = tensordict.get(keys.reward).squeeze(-1)
-        log_prob = self.actor.log_prob(
-            tensordict.get(keys.observation), tensordict.get(keys.action)
-        )
+        log_prob = self._log_prob(tensordict)
         loss = reinforce_objective(
             log_prob, reward, mask, self.gamma, normalize_returns=self.normalize_returns
         )

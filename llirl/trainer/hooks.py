@@ -25,6 +25,7 @@ from torchrl.record.loggers import Logger
 from torchrl.trainers import Trainer, TrainerHookBase
 
 from llirl.collectors.episodes import episode_returns
+from llirl.collectors.layout import MASK_KEY, TRAJ_KEY, as_episodes, complete_episodes
 from llirl.errors import NumericalError
 from llirl.trainer import metrics as names
 from llirl.trainer.state import LifelongState
@@ -128,10 +129,21 @@ class IterationRecorder(TrainerHookBase):
     done between periods (checkpoints, LLIRL's inference), which ``time/period_s`` includes: a
     period's time is that of its iterations plus its start.
 
+    Any collector's layout is read (see :func:`~llirl.collectors.layout.as_episodes`): the
+    project's ``[m, T]`` batches of whole episodes, or a stock torchrl collector's flat or
+    ``[B, T]`` batches, whose episodes may start in one batch and end in the next. An
+    iteration's return is the mean over the episodes that *end* in its batch, each counted
+    whole: the part of an episode collected in earlier batches of the period is carried over by
+    trajectory id. An episode still running when a period ends is dropped (its steps count in
+    ``env_steps``, its return is not recorded: it ran on two tasks).
+
     Args:
         state: the run's state (``returns`` and ``env_steps`` are filled in).
         logger: a torchrl logger, or ``None``.
         on_record: called with the metrics dict of each iteration (e.g. a progress bar).
+
+    Keyword Args:
+        mask_key: where a padded batch keeps its mask of valid steps.
     """
 
     def __init__(
@@ -139,10 +151,15 @@ class IterationRecorder(TrainerHookBase):
         state: LifelongState,
         logger: Logger | None = None,
         on_record: Any = None,
+        *,
+        mask_key: Any = MASK_KEY,
     ) -> None:
         self.state = state
         self.logger = logger
         self.on_record = on_record
+        self.mask_key = mask_key
+        #: Returns so far of the episodes a batch ended inside, by trajectory id.
+        self._open: dict[int, float] = {}
         self._pending: dict[str, float] = {}
         self._step = 0
         now = time.perf_counter()
@@ -169,6 +186,7 @@ class IterationRecorder(TrainerHookBase):
 
     def on_period_start(self, period: int) -> None:
         self._period_start = time.perf_counter()
+        self._open.clear()
 
     def on_period_end(self, period: int) -> None:
         # The period's last iteration is written now, before the checkpoint that ends the period
@@ -185,18 +203,44 @@ class IterationRecorder(TrainerHookBase):
         if self.logger is not None:
             self.logger.flush()
 
+    def _finished_returns(self, episodes: TensorDictBase) -> torch.Tensor:
+        """The whole returns of the episodes that end in this batch; keeps the others open."""
+        returns = episode_returns(episodes)
+        ended = complete_episodes(episodes)
+        if bool(ended.all()) and not self._open:
+            return returns
+        if TRAJ_KEY not in episodes.keys(include_nested=True):
+            return returns[ended]  # without ids an episode cannot be followed across batches
+        ids = episodes.get(TRAJ_KEY)[:, 0].tolist()
+        total = returns.double()
+        for row, traj in enumerate(ids):
+            if traj in self._open:
+                total[row] += self._open.pop(traj)
+            if not bool(ended[row]):
+                self._open[traj] = float(total[row])
+        return total[ended].to(returns.dtype)
+
     def record_batch(self, batch: TensorDictBase) -> None:
         state = self.state
-        mean_return = float(episode_returns(batch).mean())
+        episodes = as_episodes(batch, mask_key=self.mask_key)
+        finished = self._finished_returns(episodes)
+        steps = int(episodes.get(MASK_KEY).sum())
+        if finished.numel() == 0:
+            raise ValueError(
+                f"no episode ended in the batch of period {state.period + 1}, iteration "
+                f"{state.iteration + 1}: an iteration's return is that of the episodes it "
+                "ends; collect at least one whole episode per batch (frames_per_batch of at "
+                "least the horizon, or trajs_per_batch)"
+            )
+        mean_return = float(finished.mean())
         if not math.isfinite(mean_return):
             raise NumericalError(names.TRAIN_RETURN, state.period + 1, state.iteration + 1)
-        steps = int(batch.get(("collector", "mask")).sum())
         state.returns[state.period, state.iteration] = mean_return
         state.env_steps += steps
         self._step = names.iteration_step(state.period, state.iteration, state.iterations)
         self._pending = {
             names.TRAIN_RETURN: mean_return,
-            names.TRAIN_EPISODE_LENGTH: steps / batch.shape[0],
+            names.TRAIN_EPISODE_LENGTH: steps / episodes.shape[0],
             names.LIFELONG_PERIOD: float(state.period),
         }
 

@@ -1,5 +1,5 @@
 """torchrl transforms of the project."""
 
-from llirl.transforms.task_schedule import TaskSchedule
+from llirl.transforms.task_schedule import TaskFromReset, TaskSchedule, TaskSetter
 
-__all__ = ["TaskSchedule"]
+__all__ = ["TaskFromReset", "TaskSchedule", "TaskSetter"]

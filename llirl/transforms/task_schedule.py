@@ -6,18 +6,38 @@ calls :meth:`TaskSchedule.set_period`. In its randomising mode it instead draws 
 every row at each reset, which is domain randomisation (and MAML's meta-batch) in one batch.
 
 The task is never written into the observation: the agent is not told which environment it is in.
+
+How a task reaches the environment is a small protocol, one of three (checked when the schedule
+is attached, naming them when none applies):
+
+1. ``apply_task(env, task, rows)``, a callable given to the schedule: it sets ``task`` on the
+   wrapped (base) env, for the rows in the boolean mask ``rows`` (``None``: all rows); ``task``
+   is ``[task_dim]`` when every row gets the same one, ``[n, task_dim]`` for ``n`` rows. Any
+   env, no subclass: ``lambda env, task, rows: setattr(env.unwrapped, "g", float(task[0]))``.
+2. The env's own ``set_task(task, rows)`` method, with the same meaning (the project's
+   :class:`~llirl.envs.BatchedTaskEnv` has it).
+3. ``task_key``: the task travels *in the reset tensordict* under that key, so that it reaches
+   the workers of a ``ParallelEnv`` (or the sub-envs of a ``SerialEnv``); each worker env reads it
+   with a :class:`TaskFromReset` transform. Applied at resets only: a period's episodes start on
+   its task once the collector resets (``reset_at_each_iter=True``).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
+from tensordict.utils import NestedKey
+from torchrl.data import Composite, Unbounded
 from torchrl.envs import EnvBase, Transform
 
 from llirl.envs.batched import BatchedTaskEnv
 from llirl.envs.tasks import TaskSampler
+
+#: ``apply_task(env, task, rows)``: sets ``task`` on ``env`` for the ``rows`` mask (``None``: all).
+TaskSetter = Callable[[EnvBase, torch.Tensor, "torch.Tensor | None"], None]
 
 
 class TaskSchedule(Transform):
@@ -31,6 +51,10 @@ class TaskSchedule(Transform):
         randomize: start in randomising mode. Defaults to ``False``.
         generator: the generator the randomising mode draws from. Defaults to a new one seeded
             with 0, so that a schedule is reproducible even when none is given.
+        apply_task: ``apply_task(env, task, rows)`` sets a task on the base env (protocol 1
+            above). Defaults to the env's ``set_task`` method.
+        task_key: write the task into every reset's tensordict under this key instead
+            (protocol 3), for worker envs that read it with :class:`TaskFromReset`.
 
     Examples:
         >>> from torchrl.envs import TransformedEnv
@@ -49,8 +73,16 @@ class TaskSchedule(Transform):
         sampler: TaskSampler | None = None,
         randomize: bool = False,
         generator: torch.Generator | None = None,
+        apply_task: TaskSetter | None = None,
+        task_key: NestedKey | None = None,
     ) -> None:
         super().__init__(in_keys=[], out_keys=[])
+        if apply_task is not None and task_key is not None:
+            raise ValueError("give apply_task or task_key, not both")
+        if apply_task is not None and not callable(apply_task):
+            raise TypeError(f"apply_task must be callable, got {type(apply_task).__name__}")
+        self.apply_task = apply_task
+        self.task_key = task_key
         if tasks is not None:
             tasks = torch.as_tensor(tasks, dtype=torch.float32)
             if tasks.dim() != 2 or tasks.shape[0] < 1:
@@ -71,15 +103,48 @@ class TaskSchedule(Transform):
         return int(self.tasks.shape[0])
 
     @property
-    def env(self) -> BatchedTaskEnv:
-        """The batched base environment this schedule drives."""
+    def env(self) -> EnvBase:
+        """The base environment this schedule drives."""
         parent = self.parent
         if parent is None:
             raise RuntimeError("TaskSchedule is not attached to an environment")
         base: EnvBase = parent.base_env
-        if not isinstance(base, BatchedTaskEnv):
-            raise TypeError(f"TaskSchedule drives a BatchedTaskEnv, got {type(base).__name__}")
+        self._check_protocol(base)
         return base
+
+    @property
+    def num_rows(self) -> int:
+        base = self.env
+        return (
+            base.num_rows if isinstance(base, BatchedTaskEnv) else max(base.batch_size.numel(), 1)
+        )
+
+    def _check_protocol(self, base: EnvBase) -> None:
+        if (
+            self.apply_task is None
+            and self.task_key is None
+            and not callable(getattr(base, "set_task", None))
+        ):
+            raise TypeError(
+                f"TaskSchedule cannot set a task on a {type(base).__name__}: give it "
+                "apply_task=(env, task, rows) -> None, or task_key=... with a TaskFromReset on "
+                "the worker envs, or use an env with a set_task(task, rows) method"
+            )
+
+    def set_container(self, container: Any) -> None:
+        super().set_container(container)
+        parent = self.parent
+        if parent is not None:  # refuse an env it cannot drive now, not at the first period
+            self._check_protocol(parent.base_env)
+
+    def _set_task(self, task: torch.Tensor, rows: torch.Tensor | None = None) -> None:
+        """Sets ``task`` on ``rows`` now (protocols 1 and 2; protocol 3 waits for a reset)."""
+        if self.task_key is not None:
+            return
+        if self.apply_task is not None:
+            self.apply_task(self.env, task, rows)
+        else:
+            self.env.set_task(task, rows)
 
     def current_task(self) -> torch.Tensor:
         """The task of the current period."""
@@ -96,7 +161,7 @@ class TaskSchedule(Transform):
             raise IndexError(f"period {t} outside [0, {self.num_periods})")
         self.period = int(t)
         self.randomize = False
-        self.env.set_task(self.tasks[self.period])
+        self._set_task(self.tasks[self.period])
 
     def set_randomize(self, randomize: bool = True) -> None:
         """Switches randomising mode (a fresh task per row at every reset) on or off."""
@@ -104,21 +169,39 @@ class TaskSchedule(Transform):
             raise ValueError("randomising needs a sampler")
         self.randomize = bool(randomize)
         if not randomize and self.period is not None:
-            self.env.set_task(self.tasks[self.period])
+            self._set_task(self.tasks[self.period])
 
     # ------------------------------------------------------------------------ transform hooks
     def _reset_env_preprocess(self, tensordict: TensorDictBase | None) -> TensorDictBase | None:
         # Runs before the base environment resets, so that the new task is in place when the
         # initial state is drawn.
         if self.randomize:
-            env = self.env
+            num_rows = self.num_rows
             rows: torch.Tensor | None = None
             if tensordict is not None and "_reset" in tensordict:
-                rows = tensordict.get("_reset").reshape(env.num_rows).to(torch.bool)
-            n = env.num_rows if rows is None else int(rows.sum())
+                rows = tensordict.get("_reset").reshape(num_rows).to(torch.bool)
+            n = num_rows if rows is None else int(rows.sum())
             if n:
                 assert self.sampler is not None
-                env.set_task(self.sampler.sample(n, self.generator), rows)
+                sampled = self.sampler.sample(n, self.generator)
+                if self.task_key is None:
+                    self._set_task(sampled, rows)
+                    return tensordict
+                task = sampled.new_zeros(num_rows, sampled.shape[-1])
+                task[rows if rows is not None else slice(None)] = sampled
+                return self._carry(tensordict, task)
+        elif self.task_key is not None and self.period is not None:
+            return self._carry(tensordict, self.tasks[self.period].expand(self.num_rows, -1))
+        return tensordict
+
+    def _carry(self, tensordict: TensorDictBase | None, task: torch.Tensor) -> TensorDictBase:
+        """The reset tensordict with ``task`` ``[rows, task_dim]`` at :attr:`task_key`."""
+        base = self.env
+        if tensordict is None:
+            tensordict = TensorDict({}, batch_size=base.batch_size, device=base.device)
+        assert self.task_key is not None
+        task = task.to(tensordict.device or task.device)
+        tensordict.set(self.task_key, task.reshape(*base.batch_size, task.shape[-1]))
         return tensordict
 
     def _reset(
@@ -142,7 +225,7 @@ class TaskSchedule(Transform):
         self.randomize = bool(state["randomize"])
         self.generator.set_state(state["generator"])
         if self.period is not None and not self.randomize and self.parent is not None:
-            self.env.set_task(self.tasks[self.period])
+            self._set_task(self.tasks[self.period])
 
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
         # The task sequence may differ in length from the one this schedule was built with.
@@ -156,3 +239,60 @@ class TaskSchedule(Transform):
             f"{type(self).__name__}(num_periods={self.num_periods}, period={self.period}, "
             f"randomize={self.randomize})"
         )
+
+
+class TaskFromReset(Transform):
+    """Worker side of protocol 3: applies the task a reset's tensordict carries.
+
+    Put it on each worker env of a ``SerialEnv`` / ``ParallelEnv`` whose outer env has a
+    ``TaskSchedule(task_key=...)``; it declares the key in the env's state spec, so that torchrl
+    moves it to the workers with the rest of the reset's input, and calls
+    ``apply_task(base_env, task, None)`` before the base env resets.
+
+    Args:
+        apply_task: ``apply_task(env, task, rows)``, as for :class:`TaskSchedule`.
+        task_dim: the task's width.
+
+    Keyword Args:
+        task_key: the key the task travels under. Defaults to ``"task"``.
+
+    Examples:
+        >>> from torchrl.envs import GymEnv, SerialEnv, TransformedEnv
+        >>> def gravity(env, task, rows):
+        ...     env.unwrapped.g = float(task.reshape(-1)[0])
+        >>> def make():
+        ...     return TransformedEnv(GymEnv("Pendulum-v1"), TaskFromReset(gravity, 1))
+        >>> env = TransformedEnv(SerialEnv(2, make), TaskSchedule(torch.tensor([[2.0]]),
+        ...                      task_key="task"))
+    """
+
+    def __init__(self, apply_task: TaskSetter, task_dim: int, *, task_key: NestedKey = "task"):
+        super().__init__(in_keys=[], out_keys=[])
+        if not callable(apply_task):
+            raise TypeError(f"apply_task must be callable, got {type(apply_task).__name__}")
+        if int(task_dim) < 1:
+            raise ValueError(f"task_dim must be >= 1, got {task_dim}")
+        self.apply_task, self.task_dim, self.task_key = apply_task, int(task_dim), task_key
+
+    def transform_state_spec(self, state_spec: Composite) -> Composite:
+        parent = self.parent
+        shape = parent.batch_size if parent is not None else torch.Size([])
+        state_spec[self.task_key] = Unbounded(shape=(*shape, self.task_dim))
+        return state_spec
+
+    def _reset_env_preprocess(self, tensordict: TensorDictBase | None) -> TensorDictBase | None:
+        if tensordict is not None and self.task_key in tensordict.keys(include_nested=True):
+            parent = self.parent
+            assert parent is not None
+            self.apply_task(parent.base_env, tensordict.get(self.task_key), None)
+        return tensordict
+
+    def _reset(
+        self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
+    ) -> TensorDictBase:
+        if self.task_key in tensordict.keys(include_nested=True):
+            tensordict_reset.set(self.task_key, tensordict.get(self.task_key))
+        return tensordict_reset
+
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        return next_tensordict
