@@ -1,12 +1,17 @@
-"""The allowed values of LLIRL's choice settings, in one leaf module.
+"""The allowed values of the methods' settings, choices and ranges, in one leaf module.
 
-The mixture, the hooks, the exploration policy and the config validation all read them from here,
-so that a choice added in one place is accepted everywhere.
+The mixtures, the hooks, the exploration policy and the config validation all read them from
+here, so that a choice added or a range changed in one place holds everywhere: the command line
+refuses a bad value with a ``ConfigError`` naming ``method.<name>``, a constructor called from
+Python with a ``ValueError`` naming ``<name>``, both with the same text.
 """
 
 from __future__ import annotations
 
-from typing import Literal
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Literal
 
 MixtureKind = Literal["conjugate", "mlp"]
 LikelihoodMode = Literal["episode", "sum", "mean"]
@@ -23,3 +28,69 @@ MODEL_OPTIMIZERS: tuple[str, ...] = ("adam", "sgd")
 EXPLORE_MODES: tuple[str, ...] = ("uniform", "policy", "mixed")
 START_MODES: tuple[str, ...] = ("cluster", "compare")
 NEW_POLICY_INITS: tuple[str, ...] = ("from_best", "from_last", "random")
+
+
+@dataclass(frozen=True)
+class Range:
+    """A numeric setting's allowed values: ``test(value)`` holds; ``text`` says it in words."""
+
+    test: Callable[[float], bool]
+    text: str
+    integer: bool = False
+    #: ``None`` is allowed too (an automatic choice)
+    nullable: bool = False
+
+
+#: The methods' numeric settings, by name (the same name in every method that has it).
+RANGES: dict[str, Range] = {
+    "zeta": Range(lambda v: v >= 0, ">= 0 (inf for a new cluster every period)"),
+    "window": Range(lambda v: v >= 1, ">= 1", integer=True),
+    "sigma": Range(lambda v: v > 0 and math.isfinite(v), "finite and > 0"),
+    "min_sigma": Range(lambda v: v > 0 and math.isfinite(v), "finite and > 0"),
+    "num_features": Range(lambda v: v >= 0, ">= 0", integer=True),
+    "lengthscale": Range(lambda v: v > 0 and math.isfinite(v), "finite and > 0", nullable=True),
+    "prior_precision": Range(lambda v: v > 0 and math.isfinite(v), "finite and > 0", nullable=True),
+    "temperature": Range(lambda v: v > 0 and math.isfinite(v), "finite and > 0"),
+    "model_lr": Range(lambda v: v > 0 and math.isfinite(v), "finite and > 0"),
+    "model_batch_size": Range(lambda v: v >= 1, ">= 1", integer=True),
+    "model_epochs": Range(lambda v: v >= 1, ">= 1", integer=True),
+    "em_steps": Range(lambda v: v >= 1, ">= 1", integer=True),
+    "em_tol": Range(lambda v: v >= 0, ">= 0"),
+    "candidate_fit_epochs": Range(lambda v: v >= 0, ">= 0", integer=True),
+    "holdout": Range(lambda v: 0 <= v < 1, "in [0, 1)"),
+    "explore_episodes": Range(
+        lambda v: v >= 1, ">= 1 (or null for the env's default)", integer=True, nullable=True
+    ),
+    "pretrain_iterations": Range(lambda v: v >= 1, ">= 1", integer=True),
+    "history": Range(lambda v: v >= 1, ">= 1", integer=True),
+    "embed": Range(lambda v: v >= 1, ">= 1", integer=True),
+    "hidden": Range(lambda v: v >= 1, ">= 1", integer=True),
+    "meta_batch": Range(lambda v: v >= 1, ">= 1", integer=True),
+    "inner_lr": Range(lambda v: v > 0, "> 0"),
+    "inner_steps": Range(lambda v: v >= 1, ">= 1", integer=True),
+    "outer_lr": Range(lambda v: v > 0, "> 0"),
+}
+#: The methods' choice settings, by name.
+CHOICES: dict[str, tuple[Any, ...]] = {
+    "mixture": MIXTURES,
+    "likelihood": LIKELIHOODS,
+    "explore": EXPLORE_MODES,
+    "candidate_init": CANDIDATE_INITS,
+    "model_optimizer": MODEL_OPTIMIZERS,
+    "new_policy_init": NEW_POLICY_INITS,
+    "start": START_MODES,
+    "model": (None, "g1", "g2", "g3"),
+}
+
+
+def check_settings(**settings: Any) -> None:
+    """Refuses (``ValueError``, naming it) any setting outside :data:`RANGES` / :data:`CHOICES`;
+    names in neither are not checked here."""
+    for name, value in settings.items():
+        if name in CHOICES and value not in CHOICES[name]:
+            raise ValueError(f"{name} must be one of {CHOICES[name]}, got {value!r}")
+        limits = RANGES.get(name)
+        if limits is None or (value is None and limits.nullable):
+            continue
+        if value is None or isinstance(value, bool) or not limits.test(float(value)):
+            raise ValueError(f"{name} must be {limits.text}, got {value!r}")

@@ -15,15 +15,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from llirl.choices import (
-    CANDIDATE_INITS,
-    EXPLORE_MODES,
-    LIKELIHOODS,
-    MIXTURES,
-    MODEL_OPTIMIZERS,
-    NEW_POLICY_INITS,
-    START_MODES,
-)
+from llirl.choices import CHOICES, RANGES
 from llirl.errors import ConfigError
 
 #: The paper's number of periods, used when neither ``schedule.num_periods`` nor a tasks file
@@ -171,58 +163,16 @@ def _check_choice(cfg: DictConfig, key: str, allowed: tuple[Any, ...]) -> None:
 
 
 #: Range checks of the method settings, applied to the keys a method's config has.
-_METHOD_RANGES: dict[str, tuple[Callable[[float], bool], str, bool]] = {
-    "zeta": (lambda v: v >= 0, ">= 0 (inf for a new cluster every period)", False),
-    "window": (lambda v: v >= 1, ">= 1", True),
-    "sigma": (lambda v: v > 0, "> 0", False),
-    "min_sigma": (lambda v: v > 0, "> 0", False),
-    "num_features": (lambda v: v >= 0, ">= 0", True),
-    "lengthscale": (lambda v: v > 0, "> 0", False),
-    "prior_precision": (lambda v: v > 0, "> 0", False),
-    "temperature": (lambda v: v > 0, "> 0", False),
-    "model_lr": (lambda v: v > 0, "> 0", False),
-    "model_batch_size": (lambda v: v >= 1, ">= 1", True),
-    "model_epochs": (lambda v: v >= 1, ">= 1", True),
-    "em_steps": (lambda v: v >= 1, ">= 1", True),
-    "em_tol": (lambda v: v >= 0, ">= 0", False),
-    "candidate_fit_epochs": (lambda v: v >= 0, ">= 0", True),
-    "holdout": (lambda v: 0 <= v < 1, "in [0, 1)", False),
-    "explore_episodes": (lambda v: v >= 1, ">= 1 (or null for the env's default)", True),
-    "pretrain_iterations": (lambda v: v >= 1, ">= 1", True),
-    "history": (lambda v: v >= 1, ">= 1", True),
-    "embed": (lambda v: v >= 1, ">= 1", True),
-    "hidden": (lambda v: v >= 1, ">= 1", True),
-    "meta_batch": (lambda v: v >= 1, ">= 1", True),
-    "inner_lr": (lambda v: v > 0, "> 0", False),
-    "inner_steps": (lambda v: v >= 1, ">= 1", True),
-    "outer_lr": (lambda v: v > 0, "> 0", False),
-}
-_METHOD_CHOICES: dict[str, tuple[Any, ...]] = {
-    "mixture": MIXTURES,
-    "likelihood": LIKELIHOODS,
-    "explore": EXPLORE_MODES,
-    "candidate_init": CANDIDATE_INITS,
-    "model_optimizer": MODEL_OPTIMIZERS,
-    "new_policy_init": NEW_POLICY_INITS,
-    "start": START_MODES,
-    "model": (None, "g1", "g2", "g3"),
-}
-
-
 def _validate_method(cfg: DictConfig) -> None:
     method = _get(cfg, "method")
-    for name, (test, allowed_range, integer) in _METHOD_RANGES.items():
+    for name, limits in RANGES.items():
         if name in method:
             key = f"method.{name}"
             if name == "zeta" and _get(cfg, key) == math.inf:
                 continue
-            if (
-                name in ("explore_episodes", "lengthscale", "prior_precision")
-                and _get(cfg, key) is None
-            ):
-                continue
-            check_range(cfg, key, test, allowed_range, integer=integer)
-    for name, choices in _METHOD_CHOICES.items():
+            check_range(cfg, key, limits.test, limits.text, integer=limits.integer,
+                        optional=limits.nullable)  # fmt: skip
+    for name, choices in CHOICES.items():
         if name in method:
             _check_choice(cfg, f"method.{name}", choices)
     if "model_hidden" in method:

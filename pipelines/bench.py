@@ -33,6 +33,7 @@ from omegaconf import DictConfig, OmegaConf
 from llirl.envs.locomotion import ROBOTS, LocomotionEnv, Robot
 from llirl.envs.navigation import navigation_step
 from llirl.policies.gaussian import GaussianMLPActor
+from llirl.rundir import CLUSTERS_FILE, Summary
 from llirl.trainer import build_run
 
 
@@ -76,7 +77,7 @@ def plain_iterations(cfg: DictConfig, n: int) -> float:
     return (time.perf_counter() - start) / n
 
 
-def timed_period(run_cfg: DictConfig, n: int) -> tuple[float, dict]:
+def timed_period(run_cfg: DictConfig, n: int) -> tuple[float, Summary]:
     """Runs one period of ``n`` iterations of ``run_cfg``; returns (seconds, summary)."""
     run_cfg.schedule.num_periods = 1
     run_cfg.schedule.tasks_file = None
@@ -110,7 +111,7 @@ def baseline_iterations(cfg: DictConfig, name: str, n: int) -> tuple[float, floa
     """Seconds per (policy iteration, pre-training iteration) of a baseline, over ``n`` each."""
     run_cfg = with_method(cfg, name, pretrain_iterations=n, pretrain_cache=False)
     total, summary = timed_period(run_cfg, n)
-    pretrain = float(summary["pretrain_wall_time_s"])
+    pretrain = float(summary.get("pretrain_wall_time_s") or 0.0)
     return (total - pretrain) / n, pretrain / n
 
 
@@ -122,7 +123,7 @@ def llirl_inference(cfg: DictConfig, periods: int) -> list[float]:
     run_cfg.train.iterations = 1
     with tempfile.TemporaryDirectory() as tmp:
         build_run(run_cfg, tmp).train()
-        lines = (Path(tmp) / "clusters.jsonl").read_text().splitlines()
+        lines = (Path(tmp) / CLUSTERS_FILE).read_text().splitlines()
         return [json.loads(line)["inference_s"] for line in lines]
 
 

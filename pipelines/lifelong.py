@@ -27,11 +27,10 @@ from tqdm.auto import tqdm
 
 from llirl.config import check_group_choices, differing_keys
 from llirl.errors import ConfigError, RunInterrupted
+from llirl.rundir import CONFIG_FILE, SUMMARY_FILE
 from llirl.trainer import LifelongRun, build_run
-from llirl.trainer.results import SUMMARY_FILE
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
-CONFIG_FILE = "config.yaml"
 
 
 def _resume_command(run_dir: Path) -> str:

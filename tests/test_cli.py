@@ -10,6 +10,7 @@ import sys
 import numpy as np
 import pytest
 
+from llirl.methods.registry import METHODS
 from tests.conftest import ROOT, TINY
 
 
@@ -72,12 +73,13 @@ def test_default_command_runs_llirl_with_full_sizes(tmp_path):
 def test_all_five_methods_in_one_sweep(tmp_path):
     env = {**os.environ, "LLIRL_CACHE_DIR": str(tmp_path / "cache")}
     proc = subprocess.run(
-        [sys.executable, "-m", "pipelines.lifelong", "-m", "method=llirl,ca,robust,adaptive,maml",
+        [sys.executable, "-m", "pipelines.lifelong", "-m", f"method={','.join(METHODS)}",
          *TINY, "progress=false", f"hydra.sweep.dir={tmp_path}"],
         cwd=ROOT, env=env, capture_output=True, text=True, timeout=600,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
-    summaries = [json.loads((tmp_path / str(i) / "summary.json").read_text()) for i in range(5)]
-    assert [s["method"] for s in summaries] == ["llirl", "ca", "robust", "adaptive", "maml"]
+    summaries = [json.loads((tmp_path / str(i) / "summary.json").read_text())
+                 for i in range(len(METHODS))]  # fmt: skip
+    assert [s["method"] for s in summaries] == list(METHODS)
     assert all(s["status"] == "complete" for s in summaries)
     assert all(s["pretrain_env_steps"] > 0 for s in summaries[2:])

@@ -10,8 +10,8 @@ from torchrl.trainers import Trainer
 from llirl.collectors import EpisodeCollector
 from llirl.envs import NavigationEnv
 from llirl.objectives import ReinforceLoss
+from llirl.periods import IterationRecorder, LifelongState, PeriodClock
 from llirl.policies import GaussianMLPActor
-from llirl.trainer import IterationRecorder, LifelongState, PeriodClock
 from llirl.transforms import TaskSchedule
 
 

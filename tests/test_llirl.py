@@ -16,9 +16,10 @@ from llirl.envs import NavigationEnv
 from llirl.methods import ClusterInferenceHook, PolicyLibrary, PolicyWriteBackHook
 from llirl.mixture import ConjugateEnvMixture, EnvModelMixture, build_windows
 from llirl.objectives import ReinforceLoss
+from llirl.periods import IterationRecorder, LifelongState, PeriodClock
 from llirl.policies import GaussianMLPActor, UniformPolicy
 from llirl.policies.exploration import ExplorationPolicy
-from llirl.trainer import IterationRecorder, LifelongState, PeriodClock, build_run
+from llirl.trainer import build_run
 from llirl.transforms import TaskSchedule
 from tests.conftest import TINY, compose_config
 

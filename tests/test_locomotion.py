@@ -12,6 +12,7 @@ mujoco = pytest.importorskip("mujoco")
 
 from llirl.envs import LocomotionEnv  # noqa: E402
 from llirl.envs.locomotion import ROBOTS  # noqa: E402
+from llirl.methods.registry import METHODS  # noqa: E402
 from llirl.trainer import build_run  # noqa: E402
 from tests.conftest import compose_config  # noqa: E402
 
@@ -190,7 +191,7 @@ def test_bad_robot_and_velocity_range_are_refused():
 
 
 @pytest.mark.parametrize("robot,name", ENVS)
-@pytest.mark.parametrize("method", ["llirl", "ca", "robust", "adaptive", "maml"])
+@pytest.mark.parametrize("method", list(METHODS))
 def test_every_method_runs_on_every_task(tmp_path, robot, name, method):
     overrides = [
         f"env=locomotion/{name}",

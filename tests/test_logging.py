@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 
 from llirl.errors import RunInterrupted
+from llirl.periods import metrics as names
+from llirl.periods.metrics import METRICS, flat_hparams
 from llirl.trainer import build_run
-from llirl.trainer import metrics as names
-from llirl.trainer.metrics import METRICS, flat_hparams
 from tests.conftest import ROOT, compose_config
 
 PERIODS, ITERATIONS = 2, 3

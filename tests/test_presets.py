@@ -13,12 +13,13 @@ from hydra import compose, initialize_config_dir
 from omegaconf import DictConfig, OmegaConf
 
 from llirl.config import group_options, validate_run_config
+from llirl.methods.registry import METHODS
 from tests.conftest import CONF, ROOT
 
 PRESETS = group_options(CONF, "experiment")
 PAPER = {"paper_nav_goal": "navigation/goal", "paper_nav_puddle": "navigation/puddle",
          "paper_nav_both": "navigation/both"}  # fmt: skip
-FIVE_METHODS = ["llirl", "ca", "robust", "adaptive", "maml"]
+FIVE_METHODS = list(METHODS)
 #: The locomotion presets: env, and iterations per period of the authors' scripts.
 PAPER_LOCOMOTION = {
     "paper_hopper": ("locomotion/hopper_vel", 200),

@@ -41,7 +41,7 @@ def make_run(
     assignments: list[int] | None = None,
     method_settings: dict[str, Any] | None = None,
 ) -> Path:
-    """A run directory as ``pipelines.lifelong`` writes it (DESIGN.md's contract)."""
+    """A run directory as ``pipelines.lifelong`` writes it (the contract of llirl.rundir)."""
     run_dir = root / name
     run_dir.mkdir(parents=True)
     np.save(run_dir / "returns.npy", returns)

@@ -15,16 +15,16 @@ import pytest
 import torch
 
 from llirl.errors import NumericalError
+from llirl.methods.registry import METHODS
 from llirl.trainer import build_run
 from llirl.trainer.checkpoint import load_checkpoint
 from tests.conftest import ROOT, compose_config
 
 RUN = ["schedule.num_periods=4", "train.iterations=12", "train.episodes=8", "progress=false",
        "seed=7"]  # fmt: skip
-METHOD = {
+#: Every method of the registry (their pre-trained policies are part of the checkpoint), and
+METHOD = {name: [f"method={name}"] for name in METHODS} | {
     "llirl": ["method=llirl", "method.model_hidden=[32,32]"],
-    "ca": ["method=ca"],
-    "robust": ["method=robust"],  # its pre-trained policy is part of the checkpoint
     # MuJoCo rows, random initial states, PPO with Adam and the refitted baseline
     "llirl_hopper": [
         "env=locomotion/hopper_vel",

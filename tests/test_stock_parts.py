@@ -18,7 +18,7 @@ from llirl.collectors.layout import as_episodes, complete_episodes, scatter_back
 from llirl.methods import PolicyLibrary
 from llirl.mixture import build_windows
 from llirl.objectives import LinearBaselineAdvantage, ReinforceLoss, reinforce_objective
-from llirl.trainer import IterationRecorder, LifelongState
+from llirl.periods import IterationRecorder, LifelongState
 from llirl.transforms import TaskSchedule
 
 envs = pytest.importorskip("torchrl.envs")

@@ -34,7 +34,7 @@ from torchrl.trainers import Trainer
 
 from llirl.methods import ClusterInferenceHook, PolicyLibrary, PolicyWriteBackHook
 from llirl.mixture import ConjugateEnvMixture
-from llirl.trainer import IterationRecorder, LifelongState, PeriodClock
+from llirl.periods import IterationRecorder, LifelongState, PeriodClock
 from llirl.transforms import TaskFromReset, TaskSchedule
 
 GRAVITY = (2.0, 9.8, 16.0)

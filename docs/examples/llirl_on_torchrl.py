@@ -13,8 +13,8 @@ from llirl.envs import NavigationEnv
 from llirl.methods import ClusterInferenceHook, PolicyLibrary, PolicyWriteBackHook
 from llirl.mixture import ConjugateEnvMixture
 from llirl.objectives import ReinforceLoss
+from llirl.periods import IterationRecorder, LifelongState, PeriodClock
 from llirl.policies import GaussianMLPActor, UniformPolicy
-from llirl.trainer import IterationRecorder, LifelongState, PeriodClock
 from llirl.transforms import TaskSchedule
 
 torch.manual_seed(0)

@@ -13,8 +13,8 @@ from torchrl.trainers import DefaultOptimizationStepper, Trainer
 from llirl.collectors import EpisodeCollector
 from llirl.envs import NavigationEnv
 from llirl.objectives import ReinforceLoss
+from llirl.periods import IterationRecorder, LifelongState, PeriodClock
 from llirl.policies import GaussianMLPActor
-from llirl.trainer import IterationRecorder, LifelongState, PeriodClock
 from llirl.transforms import TaskSchedule
 
 torch.manual_seed(0)

@@ -1,6 +1,6 @@
 """MuJoCo locomotion with a changing target velocity: Hopper, HalfCheetah and Ant, batched.
 
-The tasks of the paper (REFERENCE.md): the robot should run forward at the target velocity
+The tasks of the paper's locomotion experiments: the robot should run forward at the target velocity
 ``v_g`` (the task vector ``[v_g]``), rewarded by ``alive - c |v_x - v_g|`` with ``v_x`` the change
 of the root's x position over one control step divided by the control step's duration. Actions are
 clipped to ``[-1, 1]``; observations, termination rules and initial-state noise are those of the

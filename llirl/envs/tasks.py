@@ -17,7 +17,7 @@ import torch
 
 from llirl.errors import ConfigError
 
-#: Radii of the three puddles, fixed across tasks (REFERENCE.md, Type II).
+#: Radii of the three puddles, fixed across tasks (Type II, as in the paper's experiments).
 PUDDLE_RADII = (0.1, 0.15, 0.2)
 #: Task coordinates are drawn uniformly from this square.
 TASK_LOW, TASK_HIGH = -0.5, 0.5

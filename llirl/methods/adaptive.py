@@ -8,7 +8,6 @@ like Robust, on random tasks, and restarted and adapted at every period.
 from __future__ import annotations
 
 import torch
-from omegaconf import DictConfig
 
 from llirl.envs.batched import BatchedTaskEnv
 from llirl.methods.robust import Robust
@@ -32,7 +31,7 @@ class Adaptive(Robust):
         self.history, self.embed, self.hidden = int(history), int(embed), int(hidden)
 
     def make_actor(
-        self, env: BatchedTaskEnv, cfg: DictConfig, generator: torch.Generator
+        self, env: BatchedTaskEnv, generator: torch.Generator, *, init_std: float
     ) -> RecurrentGaussianActor:
         return RecurrentGaussianActor(
             env.obs_dim,
@@ -40,7 +39,7 @@ class Adaptive(Robust):
             history=self.history,
             embed=self.embed,
             hidden=self.hidden,
-            init_std=float(cfg.policy.init_std),
+            init_std=float(init_std),
             generator=generator,
         )
 

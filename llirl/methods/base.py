@@ -1,26 +1,93 @@
-"""The interface every lifelong method implements.
+"""The interface every lifelong method implements, and what a method may ask of its run.
 
-The lifelong loop (:mod:`llirl.trainer.lifelong`) is the same for every method: the schedule sets
-the period's task, a collector gathers ``m`` episodes per iteration, the learner updates the one
-active policy. What differs between methods is what happens at the period boundaries, which
-policy the period starts from and what is kept when it ends, and any pre-training before the run.
-A method expresses that through the calls below; the :class:`~llirl.trainer.hooks.PeriodClock`
-makes them at the right moments.
+The lifelong loop is the same for every method: the schedule sets the period's task, a collector
+gathers ``m`` episodes per iteration, the learner updates the one active policy. What differs
+between methods is what happens at the period boundaries, which policy the period starts from
+and what is kept when it ends, and any pre-training before the run. A method expresses that
+through the calls of :class:`LifelongMethod`; the :class:`~llirl.periods.hooks.PeriodClock` makes
+them at the right moments.
+
+A method sees its run only through :class:`RunContext`, defined here: the pieces (env, schedule,
+actor, loss, optimiser, state, generators), a few plain settings (:class:`RunInfo`) and three
+builders (an env of another batch size, an optimiser of the learner's kind, a pre-training loop).
+It never reads the raw configuration and never imports the trainer, which implements the
+protocol (:class:`~llirl.trainer.lifelong.LifelongRun`).
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
 
 import torch
-from omegaconf import DictConfig
 from tensordict.nn import TensorDictModuleBase
+from torchrl.envs import TransformedEnv
+from torchrl.record.loggers import Logger
 from torchrl.trainers import TrainerHookBase
 
+from llirl.collectors.episodes import EpisodeCollector
 from llirl.envs.batched import BatchedTaskEnv
+from llirl.periods.state import LifelongState
+from llirl.transforms.task_schedule import TaskSchedule
 
-if TYPE_CHECKING:
-    from llirl.trainer.lifelong import LifelongRun
+
+@dataclass(frozen=True)
+class RunInfo:
+    """The run's settings a method may read, as plain values.
+
+    Attributes:
+        seed: the run's seed (methods derive their own streams from it).
+        episodes: ``m``, episodes per iteration.
+        gamma: the learner's discount.
+        max_grad_norm: the learner's gradient-norm clip, ``None`` for none.
+        env_model: the environment-model form the env config names (``g1``/``g2``/``g3``).
+        explore_episodes: the env config's exploration batches per period.
+        settings: the env, learner and policy settings as plain containers (for cache keys).
+    """
+
+    seed: int
+    episodes: int
+    gamma: float = 0.99
+    max_grad_norm: float | None = None
+    env_model: str = "g1"
+    explore_episodes: int = 1
+    settings: dict[str, Any] = field(default_factory=dict)
+
+
+class RunContext(Protocol):
+    """What a method may use of the run it belongs to."""
+
+    env: TransformedEnv
+    schedule: TaskSchedule
+    actor: Any
+    loss: torch.nn.Module
+    optimizer: torch.optim.Optimizer
+    state: LifelongState
+    generators: dict[str, torch.Generator]
+    logger: Logger | None
+    run_dir: Path
+    info: RunInfo
+
+    @property
+    def base_env(self) -> BatchedTaskEnv: ...
+
+    def make_env(self, batch_size: int, generator: torch.Generator) -> BatchedTaskEnv:
+        """A fresh env of the run's kind with ``batch_size`` rows, its states from
+        ``generator``."""
+        ...
+
+    def make_optimizer(self, params: Iterable[torch.nn.Parameter]) -> torch.optim.Optimizer:
+        """An optimiser of the learner's kind and settings over ``params``."""
+        ...
+
+    def train_policy(
+        self, collector: EpisodeCollector, optimizer: torch.optim.Optimizer, iterations: int
+    ) -> int:
+        """``iterations`` updates of the run's learner on ``collector``'s batches through the
+        same update path as the lifelong loop (a torchrl ``Trainer``); returns the env steps."""
+        ...
 
 
 class LifelongMethod:
@@ -44,15 +111,15 @@ class LifelongMethod:
     name: str = "base"
 
     def __init__(self) -> None:
-        self._run: LifelongRun | None = None
+        self._run: RunContext | None = None
 
     @property
-    def run(self) -> LifelongRun:
+    def run(self) -> RunContext:
         if self._run is None:
             raise RuntimeError(f"{type(self).__name__}.setup(run) has not been called")
         return self._run
 
-    def setup(self, run: LifelongRun) -> None:
+    def setup(self, run: RunContext) -> None:
         self._run = run
 
     def on_period_start(self, period: int) -> None:
@@ -62,9 +129,10 @@ class LifelongMethod:
         return None
 
     def make_actor(
-        self, env: BatchedTaskEnv, cfg: DictConfig, generator: torch.Generator
+        self, env: BatchedTaskEnv, generator: torch.Generator, *, init_std: float
     ) -> TensorDictModuleBase | None:
-        """The policy this method trains; ``None`` for the Gaussian MLP of ``cfg.policy``."""
+        """The policy this method trains (its initial action std ``init_std``, the
+        ``policy.init_std`` setting); ``None`` for the Gaussian MLP of ``policy``."""
         return None
 
     def hooks(self) -> list[TrainerHookBase]:

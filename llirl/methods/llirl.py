@@ -10,24 +10,20 @@ clusters.
 
 from __future__ import annotations
 
+import inspect
 import json
-from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from torchrl.trainers import TrainerHookBase
 
 from llirl.choices import (
-    EXPLORE_MODES,
-    MIXTURES,
-    START_MODES,
-    CandidateInit,
     ExploreMode,
-    LikelihoodMode,
     MixtureKind,
     StartMode,
+    check_settings,
 )
 from llirl.collectors.episodes import EpisodeCollector
-from llirl.methods.base import LifelongMethod
+from llirl.methods.base import LifelongMethod, RunContext
 from llirl.methods.library import PolicyLibrary
 from llirl.methods.llirl_hooks import (
     ClusterInferenceHook,
@@ -38,56 +34,61 @@ from llirl.methods.llirl_hooks import (
 from llirl.mixture.conjugate import ConjugateEnvMixture
 from llirl.mixture.mixture import EnvModelMixture, InferenceResult
 from llirl.mixture.models import MODEL_KINDS, output_dim
+from llirl.periods import metrics as names
 from llirl.policies.exploration import ExplorationPolicy
 from llirl.policies.gaussian import UniformPolicy
+from llirl.rundir import CLUSTERS_FILE
 from llirl.seeding import make_generator
-from llirl.trainer import metrics as names
 
-if TYPE_CHECKING:
-    from llirl.trainer.lifelong import LifelongRun
+RECORDS_FILE = CLUSTERS_FILE
+#: LLIRL's settings named differently from the mixture's argument they set.
+_MIXTURE_NAMES = {"model_hidden": "hidden"}
 
-RECORDS_FILE = "clusters.jsonl"
+
+def _settings_for(mixture_class: type, settings: dict[str, Any]) -> dict[str, Any]:
+    """The settings that ``mixture_class`` takes, by its own argument names.
+
+    The mixture settings of the ``llirl`` config reach the mixture unchanged: their defaults and
+    ranges live in the config schema, their meaning in the mixture's docstring; settings of the
+    other mixture kind (``num_features`` for the MLPs, say) do not apply and are left out.
+    """
+
+    def arguments(cls: type) -> set[str]:
+        return set(inspect.signature(cls).parameters)
+
+    accepted = arguments(mixture_class)
+    renamed = {_MIXTURE_NAMES.get(k, k): v for k, v in settings.items()}
+    known = arguments(ConjugateEnvMixture) | arguments(EnvModelMixture)
+    unknown = sorted(set(renamed) - known - {"in_dim", "out_dim"})
+    if unknown:
+        raise TypeError(f"unknown LLIRL settings {unknown}")
+    return {k: v for k, v in renamed.items() if k in accepted}
 
 
 class LLIRL(LifelongMethod):
     """Lifelong incremental RL with online Bayesian inference.
 
+    The settings' defaults live in the method's config (``conf/method/llirl.yaml``, typed by
+    its schema), where each is described; this class takes them as they come.
+
     Keyword Args:
-        zeta: CRP concentration. Defaults to ``1e-9``.
         mixture: the environment models: ``"conjugate"`` (Bayesian linear regression on random
             features, exact online posterior; :class:`ConjugateEnvMixture`) or ``"mlp"`` (the
-            paper's MLPs trained by EM; :class:`EnvModelMixture`). Defaults to ``"conjugate"``.
-        num_features, lengthscale, prior_precision: the conjugate models' random features and
-            weight prior (see :class:`ConjugateEnvMixture`).
-        window: ``h``, consecutive steps per environment-model sample. Defaults to ``1``.
-        sigma: the MLP models' constant Gaussian standard deviation. Defaults to ``0.25``.
-        min_sigma: the conjugate models' prior guess of the noise std, in normalised units.
-            Defaults to ``0.05``.
-        normalise: environment models on normalised inputs and targets. Defaults to ``True``.
-        likelihood: ``"episode"`` (one unit of evidence per episode), ``"sum"`` (eq. 11) or
-            ``"mean"`` (times ``temperature``). Defaults to ``"episode"``.
-        temperature: scale of the ``"mean"`` log-likelihood. Defaults to ``1.0``.
-        hard_counts: CRP counts of assignments rather than posterior sums. Defaults to ``False``.
+            paper's MLPs trained by EM; :class:`EnvModelMixture`).
+        window: ``h``, consecutive steps per environment-model sample.
         model: environment-model form (``g1``/``g2``/``g3``); ``None`` takes the env config's.
-        model_hidden: hidden sizes of the environment models. Defaults to ``(200, 200)``.
-        model_lr: ``beta``. Defaults to ``1e-3``.
-        model_optimizer: ``"adam"`` or ``"sgd"``. Defaults to ``"adam"``.
-        model_batch_size, model_epochs: minibatch size and passes of one M-step.
-        em_steps, em_tol: the EM budget and its stopping tolerance on the posterior.
-        candidate_init: ``"random"`` or ``"copy_best"``.
-        candidate_fit_epochs: passes fitting the candidate to part of the data before the
-            expansion test (``0``: the test uses the candidate as initialised).
-        holdout: fraction of the exploration episodes held out for the expansion test.
-        explore_episodes: exploration batches (of ``m`` episodes) per period; ``None`` (the
-            default) takes the environment config's ``explore_episodes`` (1 on navigation, 3 on
-            locomotion, as in the authors' scripts).
+        explore_episodes: exploration batches (of ``m`` episodes) per period; ``None`` takes the
+            environment config's ``explore_episodes``.
         explore: the behaviour policy of the exploration: ``"uniform"`` (the paper),
             ``"policy"`` (the policy trained last) or ``"mixed"`` (half the episodes each).
         new_policy_init: ``"from_best"``, ``"from_last"`` or ``"random"``.
         start: ``"cluster"`` (the paper: every period starts from the chosen cluster's policy)
             or ``"compare"`` (one batch with it and one with the policy trained last; the period
-            starts from the better; see :class:`PolicyComparison`). Defaults to ``"compare"``.
+            starts from the better; see :class:`PolicyComparison`).
         keep_optimizer_state: keep the learner's optimiser state per cluster.
+        **mixture_settings: the chosen mixture's own settings (``zeta``, ``likelihood``,
+            ``normalise``, ...; ``model_hidden`` is the MLPs' ``hidden``), passed to it as they
+            are; those of the other mixture kind are ignored, unknown ones refused.
     """
 
     name = "llirl"
@@ -95,74 +96,29 @@ class LLIRL(LifelongMethod):
     def __init__(
         self,
         *,
-        zeta: float = 1e-9,
         mixture: MixtureKind = "conjugate",
-        num_features: int = 256,
-        lengthscale: float | None = None,
-        prior_precision: float | None = None,
         window: int = 1,
-        sigma: float = 0.25,
-        min_sigma: float = 0.05,
-        normalise: bool = True,
-        likelihood: LikelihoodMode = "episode",
-        temperature: float = 1.0,
-        hard_counts: bool = False,
         model: str | None = None,
-        model_hidden: Sequence[int] = (200, 200),
-        model_lr: float = 1e-3,
-        model_optimizer: str = "adam",
-        model_batch_size: int = 32,
-        model_epochs: int = 1,
-        em_steps: int = 5,
-        em_tol: float = 1e-3,
-        candidate_init: CandidateInit = "random",
-        candidate_fit_epochs: int = 1,
-        holdout: float = 0.5,
         explore_episodes: int | None = None,
         explore: ExploreMode = "uniform",
         new_policy_init: NewPolicyInit = "from_best",
         start: StartMode = "compare",
         keep_optimizer_state: bool = True,
+        **mixture_settings: Any,
     ) -> None:
         super().__init__()
-        if model is not None and model not in MODEL_KINDS:
-            raise ValueError(f"model must be one of {MODEL_KINDS} or null, got {model!r}")
-        if mixture not in MIXTURES:
-            raise ValueError(f"mixture must be one of {MIXTURES}, got {mixture!r}")
-        if start not in START_MODES:
-            raise ValueError(f"start must be one of {START_MODES}, got {start!r}")
-        if explore not in EXPLORE_MODES:
-            raise ValueError(f"explore must be one of {EXPLORE_MODES}, got {explore!r}")
-        self.mixture_kwargs: dict[str, Any] = {
-            "zeta": float(zeta),
-            "sigma": float(sigma),
-            "normalise": bool(normalise),
-            "likelihood": likelihood,
-            "temperature": float(temperature),
-            "hard_counts": bool(hard_counts),
-            "model_lr": float(model_lr),
-            "model_optimizer": model_optimizer,
-            "model_batch_size": int(model_batch_size),
-            "model_epochs": int(model_epochs),
-            "em_steps": int(em_steps),
-            "em_tol": float(em_tol),
-            "candidate_init": candidate_init,
-            "candidate_fit_epochs": int(candidate_fit_epochs),
-            "holdout": float(holdout),
-            "hidden": tuple(model_hidden),
-        }
+        check_settings(
+            model=model,
+            mixture=mixture,
+            start=start,
+            explore=explore,
+            window=window,
+            new_policy_init=new_policy_init,
+            explore_episodes=explore_episodes,
+        )
         self.mixture_kind = mixture
-        self.conjugate_kwargs: dict[str, Any] = {
-            "zeta": float(zeta),
-            "likelihood": likelihood,
-            "temperature": float(temperature),
-            "hard_counts": bool(hard_counts),
-            "num_features": int(num_features),
-            "lengthscale": None if lengthscale is None else float(lengthscale),
-            "prior_precision": None if prior_precision is None else float(prior_precision),
-            "min_sigma": float(min_sigma),
-            "normalise": bool(normalise),
-        }
+        mixture_class = ConjugateEnvMixture if mixture == "conjugate" else EnvModelMixture
+        self.mixture_settings = _settings_for(mixture_class, mixture_settings)
         self.window = int(window)
         self.model = model
         self.explore_episodes = None if explore_episodes is None else int(explore_episodes)
@@ -172,30 +128,26 @@ class LLIRL(LifelongMethod):
         self.keep_optimizer_state = bool(keep_optimizer_state)
         self.records: list[dict[str, Any]] = []
 
-    def setup(self, run: LifelongRun) -> None:
+    def setup(self, run: RunContext) -> None:
         super().setup(run)
         env = run.base_env
-        kind = self.model or str(run.cfg.env.model)
+        kind = self.model or run.info.env_model
         if kind not in MODEL_KINDS:
             raise ValueError(f"env.model must be one of {MODEL_KINDS}, got {kind!r}")
         self.kind = kind
         if self.explore_episodes is None:
-            self.explore_episodes = int(run.cfg.env.get("explore_episodes", 1))
-        seed = int(run.cfg.seed)
+            self.explore_episodes = run.info.explore_episodes
+        seed = run.info.seed
         dims = (
             self.window * (env.obs_dim + env.act_dim),
             self.window * output_dim(kind, env.obs_dim),
         )
         models = make_generator(seed, "models")
         self.mixture: EnvModelMixture | ConjugateEnvMixture
-        if self.mixture_kind == "conjugate":
-            self.mixture = ConjugateEnvMixture(
-                *dims, generator=models, device=env.device, **self.conjugate_kwargs
-            )
-        else:
-            self.mixture = EnvModelMixture(
-                *dims, generator=models, device=env.device, **self.mixture_kwargs
-            )
+        mixture_class = ConjugateEnvMixture if self.mixture_kind == "conjugate" else EnvModelMixture
+        self.mixture = mixture_class(
+            *dims, generator=models, device=env.device, **self.mixture_settings
+        )
         self.library = PolicyLibrary(keep_optimizer_state=self.keep_optimizer_state)
         uniform = UniformPolicy(
             env.action_low, env.action_high, env.act_dim, generator=run.generators["explore"]
@@ -247,14 +199,12 @@ class LLIRL(LifelongMethod):
         return {
             "mixture": self.mixture.state_dict(),
             "library": self.library.state_dict(),
-            "inference": self.inference.state_dict(),
             "records": list(self.records),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.mixture.load_state_dict(state["mixture"])
         self.library.load_state_dict(state["library"])
-        self.inference.load_state_dict(state["inference"])
         self.records = list(state["records"])
         # The records file may hold a line of the period the run was interrupted in.
         text = "".join(json.dumps(r) + "\n" for r in self.records)

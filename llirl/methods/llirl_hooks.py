@@ -5,7 +5,7 @@ the uniform policy, asks the :class:`~llirl.mixture.EnvModelMixture` which clust
 from (creating one if the data calls for it), and loads that cluster's policy into the actor the
 learner trains. :class:`PolicyWriteBackHook` acts when the period ends and copies the trained
 policy back into the library. Both listen to the trainer's
-:class:`~llirl.trainer.hooks.PeriodClock`, so they work on any torchrl ``Trainer`` that has one.
+:class:`~llirl.periods.hooks.PeriodClock`, so they work on any torchrl ``Trainer`` that has one.
 """
 
 from __future__ import annotations
@@ -23,16 +23,16 @@ from torch import nn
 from torchrl.collectors import BaseCollector
 from torchrl.trainers import Trainer, TrainerHookBase
 
-from llirl.choices import NEW_POLICY_INITS, NewPolicyInit
+from llirl.choices import NewPolicyInit, check_settings
 from llirl.collectors.episodes import EpisodeCollector, episode_returns
 from llirl.collectors.layout import MASK_KEY, as_episodes, require_keys
 from llirl.errors import NumericalError
 from llirl.methods.library import OptimizerShare, PolicyLibrary
 from llirl.mixture.mixture import InferenceResult, Mixture
 from llirl.mixture.models import WINDOW_KEYS, build_windows
+from llirl.periods.hooks import PeriodClock
+from llirl.periods.state import LifelongState
 from llirl.policies.exploration import sampling_from
-from llirl.trainer.hooks import PeriodClock
-from llirl.trainer.state import LifelongState
 
 
 class PolicyComparison:
@@ -133,10 +133,7 @@ class ClusterInferenceHook(TrainerHookBase):
         on_result: Callable[[int, InferenceResult, dict[str, Any]], None] | None = None,
         mask_key: NestedKey = MASK_KEY,
     ) -> None:
-        if new_policy_init not in NEW_POLICY_INITS:
-            raise ValueError(
-                f"new_policy_init must be one of {NEW_POLICY_INITS}, got {new_policy_init!r}"
-            )
+        check_settings(new_policy_init=new_policy_init)
         if explore_batches < 1:
             raise ValueError(f"explore_batches must be >= 1, got {explore_batches}")
         if not (isinstance(explorer, BaseCollector) or callable(explorer)):

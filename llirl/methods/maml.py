@@ -19,8 +19,8 @@ import torch
 from torch.func import functional_call, grad, vmap
 
 from llirl.collectors.episodes import EpisodeCollector
-from llirl.envs.batched import BatchedTaskEnv
 from llirl.errors import NumericalError
+from llirl.methods.base import RunContext
 from llirl.methods.pretrained import PretrainedRestart
 from llirl.objectives.reinforce import reinforce_objective
 from llirl.policies.gaussian import (
@@ -31,8 +31,6 @@ from llirl.policies.gaussian import (
 
 if TYPE_CHECKING:
     from tensordict import TensorDictBase
-
-    from llirl.trainer.lifelong import LifelongRun
 
 Params = dict[str, torch.Tensor]
 
@@ -121,7 +119,7 @@ class MAML(PretrainedRestart):
         """The REINFORCE loss of one task's episodes ``(obs, action, reward, mask)``."""
         obs, act, reward, mask = data
         log_prob = actor_log_prob(self.run.actor, params, obs, act)
-        return reinforce_objective(log_prob, reward, mask, float(self.run.cfg.learner.gamma))
+        return reinforce_objective(log_prob, reward, mask, self.run.info.gamma)
 
     @staticmethod
     def task_data(batch: TensorDictBase) -> tuple[torch.Tensor, ...]:
@@ -155,20 +153,14 @@ class MAML(PretrainedRestart):
         batch = collector.rollout()
         return batch.reshape(self.meta_batch, -1, batch.shape[-1])
 
-    def pretrain(self, run: LifelongRun, generator: torch.Generator) -> int:
-        from llirl.trainer.lifelong import ENV_META_KEYS, instantiate_node
-
-        m, k = int(run.cfg.train.episodes), self.meta_batch
-        env = instantiate_node(
-            run.cfg.env, "env", exclude=ENV_META_KEYS, batch_size=k * m, device=run.base_env.device
-        )
-        assert isinstance(env, BatchedTaskEnv)
-        env.set_generator(generator)
+    def pretrain(self, run: RunContext, generator: torch.Generator) -> int:
+        m, k = run.info.episodes, self.meta_batch
+        env = run.make_env(k * m, generator)
         sampler = env.task_sampler()
         collector = EpisodeCollector(env, run.actor)
         meta = dict(run.actor.named_parameters())
         outer = torch.optim.Adam(meta.values(), lr=self.outer_lr)
-        max_norm = run.cfg.learner.get("max_grad_norm")
+        max_norm = run.info.max_grad_norm
         steps = 0
         for it in range(self.pretrain_iterations):
             tasks = sampler.sample(k, generator)

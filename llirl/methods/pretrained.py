@@ -22,16 +22,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import torch
-from omegaconf import OmegaConf
 
-from llirl.methods.base import LifelongMethod
+from llirl.methods.base import LifelongMethod, RunContext
+from llirl.rundir import atomic_write_bytes
 from llirl.seeding import make_generator
-from llirl.trainer.results import atomic_write_bytes
 
 if TYPE_CHECKING:
     from collections.abc import Iterator
-
-    from llirl.trainer.lifelong import LifelongRun
 
 DEFAULT_CACHE_DIR = Path(os.environ.get("LLIRL_CACHE_DIR", Path.home() / ".cache" / "llirl"))
 
@@ -63,7 +60,7 @@ class PretrainedRestart(LifelongMethod):
         self.pretrain_info: dict[str, Any] = {}
 
     # ----------------------------------------------------------------------- subclass API
-    def pretrain(self, run: LifelongRun, generator: torch.Generator) -> int:
+    def pretrain(self, run: RunContext, generator: torch.Generator) -> int:
         """Trains ``run.actor`` into the universal policy; returns the environment steps used.
 
         ``generator`` is the pre-training stream; the actor and the schedule already draw
@@ -77,15 +74,13 @@ class PretrainedRestart(LifelongMethod):
 
     # -------------------------------------------------------------------------- protocol
     def cache_key(self) -> str:
-        cfg = self.run.cfg
+        info = self.run.info
         settings = {
             "method": type(self).__name__,
             "method_settings": self.cache_settings(),
-            "env": OmegaConf.to_container(cfg.env, resolve=True),
-            "learner": OmegaConf.to_container(cfg.learner, resolve=True),
-            "policy": OmegaConf.to_container(cfg.policy, resolve=True),
-            "episodes": int(cfg.train.episodes),
-            "seed": int(cfg.seed),
+            **info.settings,
+            "episodes": info.episodes,
+            "seed": info.seed,
             "torch": torch.__version__.split("+")[0],
         }
         text = json.dumps(settings, sort_keys=True, default=str)
@@ -110,7 +105,7 @@ class PretrainedRestart(LifelongMethod):
             self.universal = cached["policy"]
             self.pretrain_info = {**cached["info"], "pretrain_cached": True}
             return
-        generator = make_generator(int(run.cfg.seed), "pretrain", run.actor.log_std.device)
+        generator = make_generator(run.info.seed, "pretrain", run.actor.log_std.device)
         start = time.perf_counter()
         with self.pretrain_streams(generator):
             steps = self.pretrain(run, generator)

@@ -8,16 +8,11 @@ current observation only, so it cannot tell the environments apart.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import torch
 
 from llirl.collectors.episodes import EpisodeCollector
+from llirl.methods.base import RunContext
 from llirl.methods.pretrained import PretrainedRestart
-from llirl.trainer.pretraining import train_policy
-
-if TYPE_CHECKING:
-    from llirl.trainer.lifelong import LifelongRun
 
 
 class Robust(PretrainedRestart):
@@ -25,23 +20,11 @@ class Robust(PretrainedRestart):
 
     name = "robust"
 
-    def pretrain(self, run: LifelongRun, generator: torch.Generator) -> int:
-        from llirl.trainer.lifelong import instantiate_node
-
-        optimizer = instantiate_node(
-            run.cfg.learner.optimizer, "learner.optimizer", params=run.actor.parameters()
-        )
-        max_norm = run.cfg.learner.get("max_grad_norm")
+    def pretrain(self, run: RunContext, generator: torch.Generator) -> int:
+        optimizer = run.make_optimizer(run.actor.parameters())
         run.schedule.set_randomize(True)
         try:
-            return train_policy(
-                EpisodeCollector(run.env, run.actor),
-                run.loss,
-                optimizer,
-                self.pretrain_iterations,
-                max_grad_norm=None if max_norm is None else float(max_norm),
-                advantage=run.advantage,
-                epochs=run.epochs,
-            )
+            collector = EpisodeCollector(run.env, run.actor)
+            return run.train_policy(collector, optimizer, self.pretrain_iterations)
         finally:
             run.schedule.set_randomize(False)

@@ -29,7 +29,7 @@ from typing import Any, Literal, overload
 import torch
 from torch import nn
 
-from llirl.choices import LIKELIHOODS, LikelihoodMode
+from llirl.choices import LikelihoodMode, check_settings
 from llirl.errors import NumericalError
 from llirl.mixture.crp import CRPPrior
 from llirl.mixture.mixture import (
@@ -153,20 +153,12 @@ class ConjugateEnvMixture(nn.Module):
         device: str | torch.device = "cpu",
     ) -> None:
         super().__init__()
-        if likelihood not in LIKELIHOODS:
-            raise ValueError(f"likelihood must be one of {LIKELIHOODS}, got {likelihood!r}")
-        for name, value in (
-            ("temperature", temperature),
-            ("lengthscale", lengthscale),
-            ("prior_precision", prior_precision),
-            ("min_sigma", min_sigma),
-        ):
-            if value is not None and not (value > 0 and math.isfinite(value)):
-                raise ValueError(f"{name} must be finite and > 0, got {value}")
-        for name, count, low in (("in_dim", in_dim, 1), ("out_dim", out_dim, 1),
-                                 ("num_features", num_features, 0)):  # fmt: skip
-            if int(count) < low:
-                raise ValueError(f"{name} must be >= {low}, got {count}")
+        check_settings(likelihood=likelihood, temperature=temperature, lengthscale=lengthscale,
+                       prior_precision=prior_precision, min_sigma=min_sigma,
+                       num_features=num_features, zeta=zeta)  # fmt: skip
+        for name, count in (("in_dim", in_dim), ("out_dim", out_dim)):
+            if int(count) < 1:
+                raise ValueError(f"{name} must be >= 1, got {count}")
         self.in_dim, self.out_dim = int(in_dim), int(out_dim)
         self.likelihood_mode = likelihood
         self.temperature = float(temperature)
@@ -397,32 +389,13 @@ class ConjugateEnvMixture(nn.Module):
             raise NumericalError("environment-model posterior")
         expanded = int(initial_log.argmax()) == old
         if expanded:
-            self.count = torch.cat([self.count, self.count.new_zeros(1)])
-            self.gram = torch.cat([self.gram, self.gram.new_zeros(1, *self.gram.shape[1:])])
-            self.cross = torch.cat([self.cross, self.cross.new_zeros(1, *self.cross.shape[1:])])
-            self.square = torch.cat([self.square, self.square.new_zeros(1, self.out_dim)])
-            self.evidence = torch.cat([self.evidence, self.evidence.new_zeros(1)])
-            self.noise = torch.cat([self.noise, self.noise.new_zeros(1)])
+            self._open_cluster()
             posterior = self.posterior(log_lik, log_prior)
         else:
             posterior = self.posterior(log_lik[:old], log_prior[:old])
         if not bool(torch.isfinite(posterior).all()):
             raise NumericalError("environment-model posterior")
-        # The M-step: the period's statistics, weighted by the posterior, join every cluster's
-        # (clusters below MIN_POSTERIOR are left as they are, as the MLP mixture leaves them).
-        n, gram, cross, square = stats
-        w = posterior.to(self.count)
-        active = torch.nonzero(w >= MIN_POSTERIOR).flatten()
-        for i in active.tolist():
-            self.count[i] += w[i] * n
-            self.gram[i] += w[i] * gram
-            self.cross[i] += w[i] * cross
-            self.square[i] += w[i] * square
-        evidence, noise = self.log_marginal(
-            self.count[active], self.gram[active], self.cross[active], self.square[active],
-            with_noise=True,
-        )  # fmt: skip
-        self.evidence[active], self.noise[active] = evidence, noise
+        self._m_step(stats, posterior)
         cluster = int(posterior.argmax())
         self.prior.observe(posterior)
         kept = log_lik[: self.num_clusters]
@@ -440,6 +413,32 @@ class ConjugateEnvMixture(nn.Module):
             num_samples=int(x.shape[0]),
             noise_std=self.noise_std().tolist(),
         )
+
+    def _open_cluster(self) -> None:
+        """Appends an empty cluster (the prior) to every statistic."""
+        self.count = torch.cat([self.count, self.count.new_zeros(1)])
+        self.gram = torch.cat([self.gram, self.gram.new_zeros(1, *self.gram.shape[1:])])
+        self.cross = torch.cat([self.cross, self.cross.new_zeros(1, *self.cross.shape[1:])])
+        self.square = torch.cat([self.square, self.square.new_zeros(1, self.out_dim)])
+        self.evidence = torch.cat([self.evidence, self.evidence.new_zeros(1)])
+        self.noise = torch.cat([self.noise, self.noise.new_zeros(1)])
+
+    def _m_step(self, stats: tuple[torch.Tensor, ...], posterior: torch.Tensor) -> None:
+        """The period's statistics, weighted by the posterior, join every cluster's (clusters
+        below MIN_POSTERIOR are left as they are, as the MLP mixture leaves them)."""
+        n, gram, cross, square = stats
+        w = posterior.to(self.count)
+        active = torch.nonzero(w >= MIN_POSTERIOR).flatten()
+        for i in active.tolist():
+            self.count[i] += w[i] * n
+            self.gram[i] += w[i] * gram
+            self.cross[i] += w[i] * cross
+            self.square[i] += w[i] * square
+        evidence, noise = self.log_marginal(
+            self.count[active], self.gram[active], self.cross[active], self.square[active],
+            with_noise=True,
+        )  # fmt: skip
+        self.evidence[active], self.noise[active] = evidence, noise
 
     # ------------------------------------------------------------------------------ state
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):

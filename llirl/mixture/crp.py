@@ -14,6 +14,8 @@ from typing import Any
 import torch
 from torch import nn
 
+from llirl.choices import check_settings
+
 
 class CRPPrior(nn.Module):
     """CRP prior with soft (posterior-sum) or hard (assignment-count) table sizes.
@@ -37,8 +39,7 @@ class CRPPrior(nn.Module):
 
     def __init__(self, zeta: float = 1.0, *, hard_counts: bool = False) -> None:
         super().__init__()
-        if not zeta >= 0:  # also refuses NaN
-            raise ValueError(f"zeta must be >= 0 (or inf), got {zeta}")
+        check_settings(zeta=zeta)  # also refuses NaN
         self.zeta = float(zeta)
         self.hard_counts = bool(hard_counts)
         self.register_buffer("counts", torch.zeros(0, dtype=torch.float64))

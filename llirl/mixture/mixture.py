@@ -16,7 +16,6 @@ in the data's own units and whose expansion test does not depend on a fitting bu
 from __future__ import annotations
 
 import copy
-import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Any, Protocol
@@ -26,12 +25,10 @@ from tensordict import TensorDict
 from torch import nn
 
 from llirl.choices import (
-    CANDIDATE_INITS,
-    LIKELIHOODS,
-    MODEL_OPTIMIZERS,
     CandidateInit,
     LikelihoodMode,
     ModelOptimizer,
+    check_settings,
 )
 from llirl.errors import NumericalError
 from llirl.mixture.crp import CRPPrior
@@ -220,19 +217,9 @@ class EnvModelMixture(nn.Module):
         device: str | torch.device = "cpu",
     ) -> None:
         super().__init__()
-        choices = (
-            ("likelihood", likelihood, LIKELIHOODS),
-            ("candidate_init", candidate_init, CANDIDATE_INITS),
-            ("model_optimizer", model_optimizer, MODEL_OPTIMIZERS),
-        )
-        for name, choice, allowed in choices:
-            if choice not in allowed:
-                raise ValueError(f"{name} must be one of {allowed}, got {choice!r}")
-        if not 0.0 <= holdout < 1.0:
-            raise ValueError(f"holdout must be in [0, 1), got {holdout}")
-        for name, value in (("sigma", sigma), ("temperature", temperature), ("model_lr", model_lr)):
-            if not (value > 0 and math.isfinite(value)):
-                raise ValueError(f"{name} must be finite and > 0, got {value}")
+        check_settings(likelihood=likelihood, candidate_init=candidate_init, holdout=holdout,
+                       model_optimizer=model_optimizer, sigma=sigma, temperature=temperature,
+                       model_lr=model_lr, zeta=zeta)  # fmt: skip
         self.in_dim, self.out_dim = int(in_dim), int(out_dim)
         self.sigma = float(sigma)
         self.likelihood_mode = likelihood
@@ -418,19 +405,7 @@ class EnvModelMixture(nn.Module):
         self.y_norm.fit(y)
         x, y = self.x_norm(x), self.y_norm(y)
         log_prior = self.prior.log_prior()
-        # Per-sample log-likelihoods of every model, kept through EM: a model that takes no
-        # M-step keeps its values, so each E-step evaluates only the models that changed.
-        per_sample = self._sample_log_likelihood(x, y, list(self.models))
-        candidate = self.candidate(self._reduce(per_sample, episodes))
-        masks = self.split(episodes)
-        held_out = None if masks is None else masks[1]
-        if masks is not None:
-            loss = MixtureMStepLoss(nn.ModuleList([candidate]), sigma=self.sigma)
-            opt = self._optimizer_for(candidate)
-            fit = masks[0]
-            self._descend(loss, [opt], torch.ones(1), x[fit], y[fit], self.candidate_fit_epochs)
-        per_sample = torch.cat([per_sample, self._sample_log_likelihood(x, y, [candidate])])
-        log_lik = self._reduce(per_sample, episodes, held_out)
+        per_sample, candidate, log_lik = self._with_candidate(x, y, episodes)
         initial_log = torch.log_softmax(log_lik + log_prior, dim=0)
         initial = initial_log.exp()
         expanded = int(initial.argmax()) == self.num_clusters  # the candidate is the most probable
@@ -439,18 +414,9 @@ class EnvModelMixture(nn.Module):
         keep = self.num_clusters
         per_sample = per_sample[:keep]
         posterior = self.posterior(log_lik[:keep], log_prior[:keep])
-        steps = 0
-        updated = self._reduce(per_sample, episodes)
-        for steps in range(1, self.em_steps + 1):  # noqa: B007  (steps is reported)
-            active = self.m_step(x, y, posterior)
-            models = [self.models[i] for i in active]
-            per_sample[active] = self._sample_log_likelihood(x, y, models)
-            updated = self._reduce(per_sample, episodes)
-            new_posterior = self.posterior(updated, log_prior[:keep])
-            moved = float((new_posterior - posterior).abs().max())
-            posterior = new_posterior
-            if moved < self.em_tol:
-                break
+        posterior, updated, steps = self._em(
+            x, y, episodes, per_sample, posterior, log_prior[:keep]
+        )
         for name, values in (("log-likelihood", updated), ("posterior", posterior)):
             if not bool(torch.isfinite(values).all()):
                 raise NumericalError(f"environment-model {name}")
@@ -469,6 +435,52 @@ class EnvModelMixture(nn.Module):
             em_steps=steps,
             num_samples=int(x.shape[0]),
         )
+
+    def _with_candidate(
+        self, x: torch.Tensor, y: torch.Tensor, episodes: torch.Tensor | None
+    ) -> tuple[torch.Tensor, EnvModel, torch.Tensor]:
+        """``(per-sample log-likelihoods [L + 1, N], the candidate, the expansion test's
+        log-likelihoods [L + 1])``: the candidate made (and fitted to the first episodes when
+        ``candidate_fit_epochs`` > 0), the test on the held-out rest."""
+        # Per-sample log-likelihoods of every model, kept through EM: a model that takes no
+        # M-step keeps its values, so each E-step evaluates only the models that changed.
+        per_sample = self._sample_log_likelihood(x, y, list(self.models))
+        candidate = self.candidate(self._reduce(per_sample, episodes))
+        masks = self.split(episodes)
+        held_out = None if masks is None else masks[1]
+        if masks is not None:
+            loss = MixtureMStepLoss(nn.ModuleList([candidate]), sigma=self.sigma)
+            opt = self._optimizer_for(candidate)
+            fit = masks[0]
+            self._descend(loss, [opt], torch.ones(1), x[fit], y[fit], self.candidate_fit_epochs)
+        per_sample = torch.cat([per_sample, self._sample_log_likelihood(x, y, [candidate])])
+        return per_sample, candidate, self._reduce(per_sample, episodes, held_out)
+
+    def _em(
+        self,
+        x: torch.Tensor,
+        y: torch.Tensor,
+        episodes: torch.Tensor | None,
+        per_sample: torch.Tensor,
+        posterior: torch.Tensor,
+        log_prior: torch.Tensor,
+    ) -> tuple[torch.Tensor, torch.Tensor, int]:
+        """EM from ``posterior`` until no entry moves more than ``em_tol`` (or ``em_steps``);
+        returns ``(posterior, updated log-likelihoods, steps)``. ``per_sample`` is updated in
+        place for the models that took an M-step."""
+        steps = 0
+        updated = self._reduce(per_sample, episodes)
+        for steps in range(1, self.em_steps + 1):  # noqa: B007  (steps is reported)
+            active = self.m_step(x, y, posterior)
+            models = [self.models[i] for i in active]
+            per_sample[active] = self._sample_log_likelihood(x, y, models)
+            updated = self._reduce(per_sample, episodes)
+            new_posterior = self.posterior(updated, log_prior)
+            moved = float((new_posterior - posterior).abs().max())
+            posterior = new_posterior
+            if moved < self.em_tol:
+                break
+        return posterior, updated, steps
 
     # ------------------------------------------------------------------------------ state
     def get_extra_state(self) -> dict[str, Any]:

@@ -18,7 +18,24 @@ labels), :mod:`~llirl.report.stats` (standard errors, bootstrap), :mod:`~llirl.r
 :mod:`~llirl.report.paper` (the published numbers) and :mod:`~llirl.report.build`.
 """
 
-from llirl.report.build import Report, build_report
-from llirl.report.settings import FIGURE_FORMATS, ReportSettings
+from typing import TYPE_CHECKING
 
-__all__ = ["FIGURE_FORMATS", "Report", "ReportSettings", "build_report"]
+from llirl._lazy import lazy_exports
+
+if TYPE_CHECKING:
+    from llirl.report.build import Report, build_report
+    from llirl.report.settings import FIGURE_FORMATS, ReportSettings
+
+_EXPORTS = {
+    "FIGURE_FORMATS": "llirl.report.settings",
+    "Report": "llirl.report.build",
+    "ReportSettings": "llirl.report.settings",
+    "build_report": "llirl.report.build",
+}
+__all__ = [
+    "FIGURE_FORMATS",
+    "Report",
+    "ReportSettings",
+    "build_report",
+]
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

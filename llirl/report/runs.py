@@ -1,4 +1,4 @@
-"""Finding and reading run directories (the files of DESIGN.md's public interface).
+"""Finding and reading run directories (the files of :mod:`llirl.rundir`).
 
 A run directory holds ``summary.json`` and ``returns.npy``, and usually the composed
 ``config.yaml``; a multirun directory holds run directories at any depth. Everything is read and
@@ -20,20 +20,9 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from llirl.errors import ConfigError
+from llirl.rundir import CONFIG_FILE, REQUIRED_KEYS, RETURNS_FILE, SUMMARY_FILE
 
 log = logging.getLogger(__name__)
-
-# The names of DESIGN.md's contract, as llirl.trainer.results writes them; repeated here so that
-# reading runs does not import the training stack (torch, torchrl).
-SUMMARY_FILE = "summary.json"
-RETURNS_FILE = "returns.npy"
-CONFIG_FILE = "config.yaml"
-
-#: ``summary.json`` keys the report reads; a file without one of them is refused.
-REQUIRED_KEYS: tuple[str, ...] = (
-    "method", "env", "seed", "iterations", "mean_return", "se_return", "jumpstart_return",
-    "final_return", "status",
-)  # fmt: skip
 
 
 @dataclass(frozen=True, eq=False)
@@ -99,7 +88,11 @@ def _read_summary(run_dir: Path) -> dict[str, Any]:
         raise _fail(path, "is not a JSON object")
     missing = [k for k in REQUIRED_KEYS if k not in summary]
     if missing:
-        raise _fail(path, f"lacks {', '.join(missing)} (see DESIGN.md, summary.json)")
+        raise _fail(
+            path,
+            f"lacks {', '.join(missing)}, which every summary.json has "
+            "(docs/configuration.md, the run directory)",
+        )
     return summary
 
 

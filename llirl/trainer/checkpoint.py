@@ -18,9 +18,8 @@ import numpy as np
 import torch
 from torchrl.record.loggers.tensorboard import TensorboardLogger
 
-from llirl.trainer.results import atomic_write_bytes
+from llirl.rundir import CHECKPOINT_FILE, LOGS_DIR, atomic_write_bytes
 
-CHECKPOINT_FILE = "checkpoint.pt"
 #: Bumped when the layout changes, so that an old checkpoint is refused rather than misread.
 CHECKPOINT_FORMAT = 1
 
@@ -70,7 +69,7 @@ def rewind_logs(logger: Any, run_dir: Path, first_unfinished_step: int) -> None:
     event file starts with a purge marker at that step, so TensorBoard drops the old events from
     there on. W&B cannot take back what it received.
     """
-    trim_csv_scalars(run_dir / "logs" / "scalars", first_unfinished_step)
+    trim_csv_scalars(run_dir / LOGS_DIR / "scalars", first_unfinished_step)
     if isinstance(logger, TensorboardLogger):
         from torch.utils.tensorboard import SummaryWriter
 

@@ -9,30 +9,12 @@ from __future__ import annotations
 
 import io
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-SUMMARY_FILE = "summary.json"
-RETURNS_FILE = "returns.npy"
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Writes ``data`` to ``path`` so that readers see the old file or the new one, never a part."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+from llirl.rundir import RETURN_KEYS, RETURNS_FILE, SUMMARY_FILE, Summary, atomic_write_bytes
 
 
 def write_returns(run_dir: Path, returns: np.ndarray) -> None:
@@ -41,7 +23,7 @@ def write_returns(run_dir: Path, returns: np.ndarray) -> None:
     atomic_write_bytes(run_dir / RETURNS_FILE, buf.getvalue())
 
 
-def write_summary(run_dir: Path, summary: dict[str, Any]) -> None:
+def write_summary(run_dir: Path, summary: Summary | dict[str, Any]) -> None:
     text = json.dumps(summary, indent=2, allow_nan=False, default=_jsonable)
     atomic_write_bytes(run_dir / SUMMARY_FILE, (text + "\n").encode())
 
@@ -59,7 +41,7 @@ def _finite_or_none(x: float) -> float | None:
 
 
 def return_metrics(returns: np.ndarray) -> dict[str, float | None]:
-    """The summary statistics of DESIGN.md over the finished periods of a ``[T, I]`` array.
+    """The return statistics of ``summary.json`` over the finished periods of a ``[T, I]`` array.
 
     Periods not yet finished (rows holding NaN) are left out, so a partial summary describes
     what was done.
@@ -71,7 +53,7 @@ def return_metrics(returns: np.ndarray) -> dict[str, float | None]:
     """
     done = returns[np.isfinite(returns).all(axis=1)]
     if done.shape[0] == 0:
-        return dict.fromkeys(("mean_return", "se_return", "jumpstart_return", "final_return"))
+        return dict.fromkeys(RETURN_KEYS)
     per_period = done.mean(axis=1)
     n = per_period.shape[0]
     se = float(per_period.std(ddof=1) / np.sqrt(n)) if n > 1 else 0.0

@@ -9,7 +9,7 @@ import numpy as np
 
 @dataclass
 class LifelongState:
-    """Progress and results of a run, advanced by :class:`~llirl.trainer.hooks.PeriodClock`.
+    """Progress and results of a run, advanced by :class:`~llirl.periods.hooks.PeriodClock`.
 
     Attributes:
         num_periods: ``T``.

@@ -6,7 +6,7 @@ next task when a period is over, and tells its listeners when a period starts an
 plug in as listeners (``on_period_start`` chooses the starting policy, ``on_period_end`` writes
 back), so the loop itself is the same for every method. :class:`IterationRecorder` turns each
 batch into the per-iteration return, loss and timings, and writes them to a torchrl logger under
-the names of :mod:`llirl.trainer.metrics`.
+the names of :mod:`llirl.periods.metrics`.
 
 All hooks here are :class:`~torchrl.trainers.TrainerHookBase` subclasses and register on any
 torchrl ``Trainer``, ours or one built by hand.
@@ -17,7 +17,8 @@ from __future__ import annotations
 import contextlib
 import math
 import time
-from typing import Any, Protocol, runtime_checkable
+import weakref
+from typing import Any, Literal, Protocol, runtime_checkable
 
 import torch
 from tensordict import TensorDictBase
@@ -27,8 +28,8 @@ from torchrl.trainers import Trainer, TrainerHookBase
 from llirl.collectors.episodes import episode_returns
 from llirl.collectors.layout import MASK_KEY, TRAJ_KEY, as_episodes, complete_episodes
 from llirl.errors import NumericalError
-from llirl.trainer import metrics as names
-from llirl.trainer.state import LifelongState
+from llirl.periods import metrics as names
+from llirl.periods.state import LifelongState
 from llirl.transforms.task_schedule import TaskSchedule
 
 
@@ -41,13 +42,25 @@ class PeriodListener(Protocol):
     def on_period_end(self, period: int) -> None: ...
 
 
+#: The phases of a period boundary, in the order their listeners are called. ``record``: the
+#: iteration recorder (a period's last row is written before anything else happens); ``method``:
+#: the method and its hooks (LLIRL's inference, its write-back; users' listeners by default);
+#: ``persist``: what saves the run (its checkpoint must see the method's write-back).
+PHASES: tuple[str, ...] = ("record", "method", "persist")
+Phase = Literal["record", "method", "persist"]
+
+#: The clock registered on each trainer (weakly: a trainer's clock goes with it).
+_CLOCKS: weakref.WeakKeyDictionary[Trainer, PeriodClock] = weakref.WeakKeyDictionary()
+
+
 class PeriodClock(TrainerHookBase):
     """Splits the trainer's batches into periods of ``state.iterations`` iterations.
 
     Registered at ``"setup"`` (start of the first unfinished period) and ``"post_steps"`` (after
-    each iteration's update). At a period boundary it calls ``on_period_end`` on every listener in
-    the order they were added, moves the schedule to the next task, then calls
-    ``on_period_start``; after the last period it asks the trainer to stop.
+    each iteration's update). At a period boundary it calls ``on_period_end`` on every listener,
+    phase by phase (:data:`PHASES`: ``record``, ``method``, ``persist``; in the order they were
+    added within a phase), moves the schedule to the next task, then calls ``on_period_start``
+    in the same order; after the last period it asks the trainer to stop.
 
     Args:
         state: the run's state; the clock advances ``state.period`` and ``state.iteration``.
@@ -57,24 +70,35 @@ class PeriodClock(TrainerHookBase):
     def __init__(self, state: LifelongState, schedule: TaskSchedule | None = None) -> None:
         self.state = state
         self.schedule = schedule
-        self.listeners: list[PeriodListener] = []
+        self._phases: dict[str, list[PeriodListener]] = {phase: [] for phase in PHASES}
         self._trainer: Trainer | None = None
 
     @classmethod
     def of(cls, trainer: Trainer) -> PeriodClock:
         """The clock registered on ``trainer``."""
-        for module in getattr(trainer, "_modules", {}).values():
-            if isinstance(module, cls):
-                return module
-        raise LookupError("no PeriodClock is registered on this trainer: register one first")
+        try:
+            return _CLOCKS[trainer]
+        except KeyError:
+            raise LookupError(
+                "no PeriodClock is registered on this trainer: register one first"
+            ) from None
 
-    def add_listener(self, listener: PeriodListener) -> None:
+    @property
+    def listeners(self) -> list[PeriodListener]:
+        """Every listener, in the order they are called."""
+        return [listener for phase in PHASES for listener in self._phases[phase]]
+
+    def add_listener(self, listener: PeriodListener, phase: Phase = "method") -> None:
+        """Calls ``listener`` at every period boundary, in ``phase`` (see :data:`PHASES`)."""
         if not isinstance(listener, PeriodListener):
             raise TypeError(f"{type(listener).__name__} has no on_period_start/on_period_end")
-        self.listeners.append(listener)
+        if phase not in self._phases:
+            raise ValueError(f"phase must be one of {PHASES}, got {phase!r}")
+        self._phases[phase].append(listener)
 
     def register(self, trainer: Trainer, name: str = "period_clock") -> None:
         self._trainer = trainer
+        _CLOCKS[trainer] = self
         trainer.register_module(name, self)
         trainer.register_op("setup", self.begin)
         trainer.register_op("post_steps", self.tick)
@@ -121,7 +145,7 @@ class IterationRecorder(TrainerHookBase):
     ``train/return``, ``train/loss``, ``time/iteration_s``, ..., at the global iteration index)
     and ``"shutdown"`` (flushes the logger). With a :class:`PeriodClock` registered before it,
     it also listens to the periods and logs ``time/period_s`` once per period, at the step of the
-    period's first iteration (see :mod:`llirl.trainer.metrics`). A period's last iteration is
+    period's first iteration (see :mod:`llirl.periods.metrics`). A period's last iteration is
     written, and the logger flushed, when the period ends, before the run's checkpoint: a killed
     run's logs hold every iteration of every period its checkpoint holds.
 
@@ -172,7 +196,7 @@ class IterationRecorder(TrainerHookBase):
         # Without a clock there are no periods, only iterations. Listening before the method does
         # puts LLIRL's inference inside the period's time.
         with contextlib.suppress(LookupError):
-            PeriodClock.of(trainer).add_listener(self)
+            PeriodClock.of(trainer).add_listener(self, phase="record")
         trainer.register_op("setup", self.start_clock)
         trainer.register_op("pre_steps_log", self.record_batch)
         trainer.register_op("post_optim_complete_log", self.record_loss)

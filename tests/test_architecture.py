@@ -1,0 +1,210 @@
+"""The house rules: no import cycle, the layers import downwards only, every module imports on
+its own, no function longer than 60 lines, the method registry matches the configs."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from omegaconf import OmegaConf
+
+from llirl.methods.registry import LLIRL_VARIANTS, METHODS, method_class
+from tests.conftest import CONF, ROOT
+
+PACKAGES = ("llirl", "pipelines")
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+MODULES = {module_name(p): p for pkg in PACKAGES for p in sorted((ROOT / pkg).rglob("*.py"))}
+
+
+def imports_of(path: Path) -> set[str]:
+    """Every project module ``path`` imports, anywhere in it (``TYPE_CHECKING`` blocks and
+    function bodies included). ``from a.b import c`` names ``a.b.c`` when that is a module."""
+    found: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names = [
+                f"{node.module}.{a.name}" if f"{node.module}.{a.name}" in MODULES else node.module
+                for a in node.names
+            ]
+        else:
+            continue
+        found |= {n for n in names if n in MODULES}
+    return found
+
+
+GRAPH = {name: imports_of(path) for name, path in MODULES.items()}
+
+
+def test_the_import_graph_has_no_cycle():
+    state: dict[str, int] = {}  # 1: on the current path, 2: done
+
+    def visit(node: str, path: list[str]) -> None:
+        state[node] = 1
+        for nxt in sorted(GRAPH[node]):
+            if state.get(nxt) == 1:
+                cycle = [*path[path.index(nxt) :], nxt] if nxt in path else [node, nxt]
+                raise AssertionError(f"import cycle: {' -> '.join(cycle)}")
+            if nxt not in state:
+                visit(nxt, [*path, nxt])
+        state[node] = 2
+
+    for module in sorted(GRAPH):
+        if module not in state:
+            visit(module, [module])
+
+
+#: What each layer may import of the project (besides itself and the leaf modules below).
+LEAVES = {"llirl._lazy", "llirl.choices", "llirl.errors", "llirl.rundir", "llirl.seeding"}
+FORBIDDEN = {
+    "llirl.rundir": ("llirl",),  # the standard library only
+    "llirl.envs": ("llirl.methods", "llirl.trainer", "llirl.periods", "llirl.report"),
+    "llirl.mixture": ("llirl.methods", "llirl.trainer", "llirl.periods", "llirl.report"),
+    "llirl.periods": ("llirl.methods", "llirl.trainer", "llirl.report"),
+    "llirl.methods": ("llirl.trainer", "llirl.report", "pipelines"),
+    "llirl.report": ("llirl.trainer", "llirl.methods", "llirl.periods", "llirl.mixture"),
+    "llirl.trainer": ("llirl.report", "pipelines"),
+}
+
+
+@pytest.mark.parametrize("layer", sorted(FORBIDDEN))
+def test_each_layer_imports_downwards_only(layer):
+    bad = [
+        f"{module} imports {target}"
+        for module, targets in GRAPH.items()
+        if module == layer or module.startswith(layer + ".")
+        for target in targets
+        if target not in LEAVES or layer == "llirl.rundir"
+        if any(target == f or target.startswith(f + ".") for f in FORBIDDEN[layer])
+    ]
+    assert not bad, bad
+
+
+def test_rundir_needs_the_standard_library_only():
+    tree = ast.parse(MODULES["llirl.rundir"].read_text())
+    roots = {
+        (alias.name if isinstance(node, ast.Import) else node.module or "").split(".")[0]
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Import | ast.ImportFrom)
+        for alias in node.names
+    }
+    assert roots <= set(sys.stdlib_module_names) | {"__future__"}, roots
+
+
+def test_package_inits_import_nothing_eagerly():
+    """A package ``__init__`` imports its submodules for type checkers only (PEP 562 exports)."""
+    for name, path in MODULES.items():
+        if path.name != "__init__.py" or name == "pipelines":
+            continue
+        tree = ast.parse(path.read_text())
+        eager = [
+            ast.unparse(node)
+            for node in tree.body
+            if isinstance(node, ast.ImportFrom)
+            and (node.module or "").startswith(name + ".")
+            and not (name == "llirl" and node.module == "llirl.schema")
+        ]
+        assert not eager, (name, eager)
+
+
+def test_every_module_imports_first_and_alone():
+    """Each module imported first in a fresh interpreter's project imports (torch stays loaded
+    in between: the cost is the import system's, not torch's)."""
+    script = (
+        "import importlib, sys, torch\n"
+        f"for name in {sorted(MODULES)!r}:\n"
+        "    for key in [k for k in sys.modules if k.split('.')[0] in ('llirl', 'pipelines')]:\n"
+        "        del sys.modules[key]\n"
+        "    importlib.import_module(name)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True,
+                          text=True, timeout=600)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("module", sorted(MODULES))
+def test_every_module_imports_in_a_fresh_interpreter(module):
+    proc = subprocess.run([sys.executable, "-c", f"import {module}"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+
+
+def test_no_function_is_longer_than_60_lines():
+    long = [
+        f"{name}.{node.name} ({node.end_lineno - node.lineno + 1} lines)"
+        for name, path in MODULES.items()
+        for node in ast.walk(ast.parse(path.read_text()))
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef)
+        and node.end_lineno - node.lineno + 1 > 60
+    ]
+    assert not long, long
+
+
+def test_the_method_registry_matches_conf_method():
+    configs = {p.stem for p in (CONF / "method").glob("*.yaml")}
+    assert configs == set(METHODS) | set(LLIRL_VARIANTS)
+    for name in METHODS:
+        target = OmegaConf.load(CONF / "method" / f"{name}.yaml")["_target_"]
+        module, _, attr = target.rpartition(".")
+        built = getattr(__import__(module, fromlist=[attr]), attr)
+        assert built is method_class(name), (name, target)
+    for variant in LLIRL_VARIANTS:
+        assert "llirl" in str(OmegaConf.load(CONF / "method" / f"{variant}.yaml").defaults)
+
+
+def _settings_table(page: Path) -> dict[str, str]:
+    """``key -> default`` of the first ``| key | default | meaning |`` table of a docs page."""
+    rows, inside = {}, False
+    for line in page.read_text().splitlines():
+        if line.startswith("| key | default |"):
+            inside = True
+            continue
+        if inside and not line.startswith("|"):
+            break
+        if inside and line.startswith("| `"):
+            cells = [c.strip() for c in line.strip("|").split("|")]
+            keys = [k.strip().strip("`") for k in cells[0].split(",")]
+            values = [v.strip().strip("`") for v in cells[1].split(",")]
+            if len(values) != len(keys):  # "as Robust": the defaults are another page's
+                values = [cells[1]] * len(keys)
+            rows.update(zip(keys, values, strict=True))
+    return rows
+
+
+def _as_written(value: object) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, list):
+        return "[" + ", ".join(_as_written(v) for v in value) + "]"
+    return str(value)
+
+
+@pytest.mark.parametrize("method", [m for m in METHODS if m != "ca"])
+def test_the_docs_settings_tables_match_the_configs(method):
+    """Every setting of ``conf/method/<name>.yaml`` is in its page's table, with its default."""
+    node = OmegaConf.load(CONF / "method" / f"{method}.yaml")
+    settings = {k: v for k, v in OmegaConf.to_container(node, resolve=False).items()
+                if k not in ("defaults", "_target_", "name")}  # fmt: skip
+    table = _settings_table(ROOT / "docs" / "methods" / f"{method}.md")
+    assert set(table) == set(settings), set(table) ^ set(settings)
+    for key, value in settings.items():
+        written = table[key]
+        if written == "as Robust":
+            written = _settings_table(ROOT / "docs" / "methods" / "robust.md")[key]
+        if isinstance(value, float) and not isinstance(value, bool):
+            assert float(written) == value, (key, written, value)
+        else:
+            assert written == _as_written(value), (key, written, value)
