@@ -5,6 +5,7 @@ defaults:
   - learner: reinforce        # the policy-gradient learner inside each period
   - env: navigation/goal      # the dynamic environment (navigation/goal|puddle|both, locomotion/...);
                               # after learner, so that a locomotion env can make ppo the default
+  - schedule: iid             # the task sequence (iid|recurring|cyclic|blocks|drift)
   - logger: csv               # where the metrics go (csv|tensorboard|wandb|none)
   - _self_
 
@@ -12,13 +13,15 @@ seed: 0                       # seeds every random stream of the run
 device: cpu                   # where tensors live
 threads: 1                    # torch intra-op threads (null: torch's default); 1 is fastest for these sizes
 
-schedule:
-  num_periods: null           # T; null: the rows of tasks_file, else 50 (the paper's)
-  tasks_file: null            # a .npy or .csv of shape [T, task_dim] used instead of sampling
-
 train:
   iterations: 100             # policy iterations per period
   episodes: 16                # m: episodes per iteration, run as one batch
+
+eval:
+  every: 10                   # evaluate the method's period start on every task seen so far and on
+                              # the probe tasks after every 10th period (and the last); 0: off
+  probe: 5                    # probe tasks, drawn once from the task distribution (never in the sequence)
+  episodes: null              # episodes per evaluated task; null: train.episodes (one batch)
 
 policy:
   hidden: [200, 200]          # hidden layer sizes of the Gaussian MLP actor

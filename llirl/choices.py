@@ -28,6 +28,9 @@ MODEL_OPTIMIZERS: tuple[str, ...] = ("adam", "sgd")
 EXPLORE_MODES: tuple[str, ...] = ("uniform", "policy", "mixed")
 START_MODES: tuple[str, ...] = ("cluster", "compare")
 NEW_POLICY_INITS: tuple[str, ...] = ("from_best", "from_last", "random")
+#: The task sequences of ``schedule.kind`` and the orders of ``schedule.order``.
+SCHEDULE_KINDS: tuple[str, ...] = ("iid", "recurring", "cyclic", "blocks", "drift")
+SCHEDULE_ORDERS: tuple[str, ...] = ("random", "cyclic")
 
 
 @dataclass(frozen=True)

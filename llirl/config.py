@@ -15,7 +15,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from llirl.choices import CHOICES, RANGES
+from llirl.choices import CHOICES, RANGES, SCHEDULE_KINDS, SCHEDULE_ORDERS
 from llirl.errors import ConfigError
 
 #: The paper's number of periods, used when neither ``schedule.num_periods`` nor a tasks file
@@ -99,9 +99,30 @@ def validate_run_config(cfg: DictConfig) -> None:
         optional=True,
     )
     _validate_method(cfg)
+    _validate_schedule(cfg)
+    check_range(cfg, "eval.every", lambda v: v >= 0, ">= 0 (0: off)", integer=True, optional=True)
+    check_range(cfg, "eval.probe", lambda v: v >= 0, ">= 0", integer=True, optional=True)
+    check_range(cfg, "eval.episodes", lambda v: v >= 1, ">= 1 (or null)", integer=True,
+                optional=True)  # fmt: skip
+
+
+def _validate_schedule(cfg: DictConfig) -> None:
     tasks_file = _get(cfg, "schedule.tasks_file", None)
     if tasks_file is not None and not isinstance(tasks_file, str):
         raise ConfigError("schedule.tasks_file", f"must be a path or null, got {tasks_file!r}")
+    schedule = _get(cfg, "schedule")
+    if "kind" in schedule:
+        _check_choice(cfg, "schedule.kind", SCHEDULE_KINDS)
+    if "order" in schedule:
+        _check_choice(cfg, "schedule.order", SCHEDULE_ORDERS)
+    for key, test, allowed, integer in (
+        ("num_tasks", lambda v: v >= 1, ">= 1", True),
+        ("block", lambda v: v >= 1, ">= 1", True),
+        ("jitter", lambda v: v >= 0 and math.isfinite(v), "finite and >= 0", False),
+        ("step", lambda v: v >= 0 and math.isfinite(v), "finite and >= 0", False),
+    ):
+        if key in schedule:
+            check_range(cfg, f"schedule.{key}", test, allowed, integer=integer)
 
 
 def _validate_learner(cfg: DictConfig) -> None:

@@ -23,6 +23,15 @@ CONFIG_FILE = "config.yaml"
 CHECKPOINT_FILE = "checkpoint.pt"
 #: LLIRL: one JSON record per period (the inference's prior, likelihoods, posterior, cluster).
 CLUSTERS_FILE = "clusters.jsonl"
+#: ``[T, task_dim]``: the task of each period.
+TASKS_FILE = "tasks.npy"
+#: ``[T]`` integers: the ground-truth task label of each period, where the sequence has them.
+LABELS_FILE = "labels.npy"
+#: ``[E, J]``: the evaluation's returns, on task ``j`` after the ``e``-th evaluated period (NaN:
+#: not seen yet); see docs/evaluation.md.
+EVAL_FILE = "eval.npy"
+#: Which periods were evaluated, on which tasks, and which policy or cluster answered.
+EVAL_INFO_FILE = "eval.json"
 #: The loggers' directory (CSV scalars, TensorBoard events) inside the run directory.
 LOGS_DIR = "logs"
 
@@ -53,6 +62,8 @@ class Summary(TypedDict, total=False):
     #: 1-based cluster id per period, or ``None``
     assignments: list[int] | None
     tasks: list[list[float]]
+    #: the ground-truth task label of each period, or ``None``
+    labels: list[int] | None
     env_steps: int
     wall_time_s: float
     periods_done: int
@@ -96,12 +107,16 @@ __all__ = [
     "CHECKPOINT_FILE",
     "CLUSTERS_FILE",
     "CONFIG_FILE",
+    "EVAL_FILE",
+    "EVAL_INFO_FILE",
+    "LABELS_FILE",
     "LOGS_DIR",
     "REQUIRED_KEYS",
     "RETURNS_FILE",
     "RETURN_KEYS",
     "STATUSES",
     "SUMMARY_FILE",
+    "TASKS_FILE",
     "Status",
     "Summary",
     "atomic_write_bytes",

@@ -22,6 +22,20 @@ from omegaconf import MISSING
 class ScheduleSchema:
     num_periods: Optional[int] = None  # noqa: UP045
     tasks_file: Optional[str] = None  # noqa: UP045
+    label_column: bool = False
+    kind: str = "iid"
+    num_tasks: int = 3
+    jitter: float = 0.0
+    order: str = "random"
+    block: int = 5
+    step: float = 0.05
+
+
+@dataclass
+class EvalSchema:
+    every: int = 10
+    probe: int = 5
+    episodes: Optional[int] = None  # noqa: UP045
 
 
 @dataclass
@@ -46,6 +60,7 @@ class RunSchema:
     device: str = "cpu"
     threads: Optional[int] = 1  # noqa: UP045
     schedule: ScheduleSchema = field(default_factory=ScheduleSchema)
+    eval: EvalSchema = field(default_factory=EvalSchema)
     train: TrainSchema = field(default_factory=TrainSchema)
     policy: PolicySchema = field(default_factory=PolicySchema)
     progress: bool = True

@@ -23,6 +23,8 @@ STREAMS = (
     "library",
     "env",
     "compare",
+    "eval",
+    "probe",
 )  # new streams go last: a child of the seed sequence depends only on its index
 
 

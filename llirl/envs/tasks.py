@@ -35,6 +35,13 @@ class TaskSampler(abc.ABC):
     def sample(self, n: int, generator: torch.Generator | None = None) -> torch.Tensor:
         """Draws ``n`` tasks, a float tensor of shape ``[n, task_dim]``."""
 
+    def bounds(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(low, high)`` of every task coordinate (the box sequences clip into)."""
+        return (
+            torch.full((self.task_dim,), TASK_LOW),
+            torch.full((self.task_dim,), TASK_HIGH),
+        )
+
     def _uniform(self, n: int, width: int, generator: torch.Generator | None) -> torch.Tensor:
         u = torch.rand(n, width, generator=generator)
         return TASK_LOW + (TASK_HIGH - TASK_LOW) * u
@@ -60,6 +67,9 @@ class UniformTaskSampler(TaskSampler):
     def sample(self, n: int, generator: torch.Generator | None = None) -> torch.Tensor:
         u = torch.rand(n, self.task_dim, generator=generator)
         return self.low + (self.high - self.low) * u
+
+    def bounds(self) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.low.clone(), self.high.clone()
 
 
 class GoalTaskSampler(TaskSampler):

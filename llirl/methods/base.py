@@ -23,7 +23,7 @@ from typing import Any, Protocol
 
 import torch
 from tensordict.nn import TensorDictModuleBase
-from torchrl.envs import TransformedEnv
+from torchrl.envs import EnvBase, TransformedEnv
 from torchrl.record.loggers import Logger
 from torchrl.trainers import TrainerHookBase
 
@@ -137,6 +137,14 @@ class LifelongMethod:
 
     def hooks(self) -> list[TrainerHookBase]:
         return []
+
+    def evaluation_policy(
+        self, env: EnvBase, generator: torch.Generator
+    ) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+        """The policy this method would start a period on ``env`` with, and what answered, for
+        :class:`~llirl.periods.evaluation.EvaluationHook`; must change nothing of the method.
+        Default: the current policy (CA)."""
+        return self.run.actor.state_dict(), {"policy": "current"}
 
     def state_dict(self) -> dict[str, Any]:
         """What the method keeps between periods, for checkpoints (nothing by default)."""

@@ -14,6 +14,8 @@ import inspect
 import json
 from typing import Any
 
+import torch
+from torchrl.envs import EnvBase, TransformedEnv
 from torchrl.trainers import TrainerHookBase
 
 from llirl.choices import (
@@ -33,7 +35,7 @@ from llirl.methods.llirl_hooks import (
 )
 from llirl.mixture.conjugate import ConjugateEnvMixture
 from llirl.mixture.mixture import EnvModelMixture, InferenceResult
-from llirl.mixture.models import MODEL_KINDS, output_dim
+from llirl.mixture.models import MODEL_KINDS, build_windows, output_dim
 from llirl.periods import metrics as names
 from llirl.policies.exploration import ExplorationPolicy
 from llirl.policies.gaussian import UniformPolicy
@@ -180,6 +182,29 @@ class LLIRL(LifelongMethod):
 
     def hooks(self) -> list[TrainerHookBase]:
         return [self.inference, self.write_back]
+
+    def evaluation_policy(
+        self, env: EnvBase, generator: torch.Generator
+    ) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+        """The period-start inference without its side effects: uniform exploration of ``env``
+        (its noise from ``generator``), the most probable existing cluster by
+        :meth:`~llirl.mixture.ConjugateEnvMixture.score` (which changes nothing), and that
+        cluster's policy. Before the first cluster: the current policy."""
+        if not len(self.library):
+            return super().evaluation_policy(env, generator)
+        base = env.base_env if isinstance(env, TransformedEnv) else env
+        bounds = (float(base.action_low), float(base.action_high))
+        explorer = EpisodeCollector(env, UniformPolicy(*bounds, base.act_dim, generator=generator))
+        xs, ys, eps, offset = [], [], [], 0
+        for _ in range(self.explore_episodes or 1):
+            batch = explorer.rollout()
+            x, y, ep = build_windows(batch, self.kind, self.window, action_bounds=bounds)
+            xs.append(x)
+            ys.append(y)
+            eps.append(ep + offset)
+            offset += batch.shape[0]
+        cluster = self.mixture.score(torch.cat(xs), torch.cat(ys), torch.cat(eps)).cluster
+        return self.library.policies[cluster], {"cluster": cluster + 1}
 
     def _record(self, period: int, result: InferenceResult, record: dict[str, Any]) -> None:
         run = self.run

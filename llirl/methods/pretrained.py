@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import torch
+from torchrl.envs import EnvBase
 
 from llirl.methods.base import LifelongMethod, RunContext
 from llirl.rundir import atomic_write_bytes
@@ -129,6 +130,14 @@ class PretrainedRestart(LifelongMethod):
         run.actor.load_state_dict(self.universal)
         run.actor.zero_grad(set_to_none=True)  # no gradient of pre-training may leak in
         run.optimizer.state.clear()
+
+    def evaluation_policy(
+        self, env: EnvBase, generator: torch.Generator
+    ) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+        """The universal policy, before any adaptation (the current one before pre-training)."""
+        if self.universal is None:
+            return super().evaluation_policy(env, generator)
+        return self.universal, {"policy": "universal"}
 
     def state_dict(self) -> dict[str, Any]:
         return {"universal": self.universal, "pretrain_info": dict(self.pretrain_info)}

@@ -25,9 +25,11 @@ from torchrl.trainers import DefaultOptimizationStepper, Trainer
 from llirl.collectors.episodes import EpisodeCollector
 from llirl.config import resolve_num_periods, validate_run_config
 from llirl.envs.batched import BatchedTaskEnv
+from llirl.envs.sequences import SequenceSpec, generate_tasks
 from llirl.envs.tasks import load_tasks_file
 from llirl.errors import ConfigError
 from llirl.methods.base import LifelongMethod, RunInfo
+from llirl.periods.evaluation import EvaluationHook
 from llirl.periods.hooks import IterationRecorder, PeriodClock
 from llirl.periods.metrics import log_run_config
 from llirl.periods.state import LifelongState
@@ -36,6 +38,8 @@ from llirl.seeding import make_generator, seed_everything
 from llirl.trainer.lifelong import LifelongRun, RunFactories, RunPersister
 from llirl.transforms.task_schedule import TaskSchedule
 
+#: The ``schedule`` keys that describe a generated sequence (:class:`SequenceSpec`).
+SEQUENCE_KEYS = ("kind", "num_tasks", "jitter", "order", "block", "step")
 #: Keys of an environment node that are not constructor arguments.
 ENV_META_KEYS = ("name", "model", "explore_episodes")
 
@@ -104,14 +108,28 @@ def build_env(
     return env
 
 
-def build_tasks(cfg: DictConfig, env: BatchedTaskEnv, generator: torch.Generator) -> torch.Tensor:
-    """The run's task sequence: the rows of ``schedule.tasks_file``, or ``T`` i.i.d. draws."""
-    tasks_file = OmegaConf.select(cfg, "schedule.tasks_file", default=None)
+def build_tasks(
+    cfg: DictConfig, env: BatchedTaskEnv, generator: torch.Generator
+) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """The run's task sequence and its labels: the rows of ``schedule.tasks_file`` (its last
+    column the labels with ``schedule.label_column``), or the sequence ``schedule.kind``
+    generates (see :mod:`llirl.envs.sequences`)."""
+    schedule = cfg.schedule
+    tasks_file = schedule.get("tasks_file")
     if tasks_file:
-        tasks = load_tasks_file(tasks_file, env.task_dim)
-        return tasks[: resolve_num_periods(cfg, tasks.shape[0])]
-    num_periods = resolve_num_periods(cfg, None)
-    return env.task_sampler().sample(num_periods, generator)
+        with_labels = bool(schedule.get("label_column", False))
+        rows = load_tasks_file(tasks_file, env.task_dim + int(with_labels))
+        rows = rows[: resolve_num_periods(cfg, rows.shape[0])]
+        if not with_labels:
+            return rows, None
+        labels = rows[:, -1]
+        if not bool((labels == labels.round()).all()) or bool((labels < 0).any()):
+            raise ConfigError(
+                "schedule.label_column", "the tasks file's last column must hold integers >= 0"
+            )
+        return rows[:, :-1].contiguous(), labels.long()
+    spec = SequenceSpec(**{k: schedule[k] for k in SEQUENCE_KEYS if k in schedule})
+    return generate_tasks(spec, env.task_sampler(), resolve_num_periods(cfg, None), generator)
 
 
 def build_trainer(
@@ -216,7 +234,7 @@ def build_run(cfg: DictConfig, run_dir: str | Path) -> LifelongRun:
     generators = {name: make_generator(seed, name) for name in ("tasks", "randomize", "env")}
     generators |= {name: make_generator(seed, name, device) for name in ("policy", "explore")}
     env = build_env(cfg, info.episodes, generators["env"], device)
-    tasks = build_tasks(cfg, env, generators["tasks"])
+    tasks, labels = build_tasks(cfg, env, generators["tasks"])
     schedule = TaskSchedule(tasks, sampler=env.task_sampler(), generator=generators["randomize"])
     method = instantiate_node(cfg.method, "method")
     if not isinstance(method, LifelongMethod):
@@ -244,15 +262,43 @@ def build_run(cfg: DictConfig, run_dir: str | Path) -> LifelongRun:
         cfg=cfg, run_dir=run_dir, env=tenv, schedule=schedule, actor=actor, loss=loss,
         optimizer=optimizer, collector=collector, trainer=trainer, state=state, method=method,
         logger=logger, generators=generators, env_name=str(cfg.env.name), info=info,
-        recorder=IterationRecorder(state, logger), factories=factories,
+        recorder=IterationRecorder(state, logger), factories=factories, labels=labels,
     )  # fmt: skip
     register_period_protocol(run)
     return run
 
 
+def build_evaluation(run: LifelongRun) -> EvaluationHook | None:
+    """The run's :class:`~llirl.periods.evaluation.EvaluationHook` (``eval.*``), or ``None``
+    for ``eval.every=0``."""
+    cfg = run.cfg
+    every = int(OmegaConf.select(cfg, "eval.every", default=0) or 0)
+    if every == 0:
+        return None
+    device = run.base_env.device
+    seed = run.info.seed
+    probe = run.base_env.task_sampler().sample(int(cfg.eval.probe), make_generator(seed, "probe"))
+    episodes = cfg.eval.get("episodes")
+    return EvaluationHook(
+        run.state,
+        lambda g: build_env(cfg, run.info.episodes, g, device),
+        run.actor,
+        run.method.evaluation_policy,
+        run.schedule.tasks,
+        labels=run.labels,
+        probe=probe,
+        every=every,
+        episodes=None if episodes is None else int(episodes),
+        generator=make_generator(seed, "eval", device),
+        env_generator=make_generator(seed, "eval"),
+        run_dir=run.run_dir,
+    )
+
+
 def register_period_protocol(run: LifelongRun) -> None:
     """The period's phases on the run's trainer, each once: ``record`` (the recorder),
-    ``method`` (the method, then its hooks), ``persist`` (the checkpoint and run files)."""
+    ``method`` (the method, then its hooks), ``persist`` (the evaluation, then the checkpoint
+    and run files)."""
     trainer, method = run.trainer, run.method
     clock = PeriodClock(run.state, run.schedule)
     clock.register(trainer)
@@ -262,6 +308,9 @@ def register_period_protocol(run: LifelongRun) -> None:
     trainer.register_module("method", method)  # the method's state is part of the trainer's
     for hook in method.hooks():
         hook.register(trainer)
+    evaluation = build_evaluation(run)
+    if evaluation is not None:  # in the persist phase, before the checkpoint: its state is saved
+        evaluation.register(trainer)
     clock.add_listener(RunPersister(run), phase="persist")
     trainer.register_op("post_steps", run.stop_if_asked)
 

@@ -47,7 +47,7 @@ from llirl.trainer.checkpoint import (
     save_checkpoint,
     set_global_rng_state,
 )
-from llirl.trainer.results import return_metrics, write_returns, write_summary
+from llirl.trainer.results import return_metrics, write_returns, write_summary, write_tasks
 from llirl.transforms.task_schedule import TaskSchedule
 
 
@@ -93,6 +93,8 @@ class LifelongRun:
     info: RunInfo
     recorder: IterationRecorder
     factories: RunFactories
+    #: The ground-truth task label of each period (``None``: the sequence has none).
+    labels: torch.Tensor | None = None
     wall_time_s: float = 0.0
     #: The command that resumes this run, written into unfinished summaries.
     resume_command: str | None = None
@@ -151,6 +153,7 @@ class LifelongRun:
             **return_metrics(self.state.returns),
             **self.method.summary(),
             "tasks": self.schedule.tasks.tolist(),
+            "labels": None if self.labels is None else self.labels.tolist(),
             "env_steps": int(self.state.env_steps),
             "wall_time_s": round(self.wall_time_s, 3),
             "periods_done": self.state.periods_done,
@@ -249,6 +252,7 @@ class LifelongRun:
         self.recorder.on_record = on_iteration
         self._started_at = time.perf_counter() - self.wall_time_s
         self._stop_requested = False
+        write_tasks(self.run_dir, self.schedule.tasks, self.labels)
         self.write_files("running")
         try:
             self.trainer.train()

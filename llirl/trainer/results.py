@@ -13,14 +13,33 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
-from llirl.rundir import RETURN_KEYS, RETURNS_FILE, SUMMARY_FILE, Summary, atomic_write_bytes
+from llirl.rundir import (
+    LABELS_FILE,
+    RETURN_KEYS,
+    RETURNS_FILE,
+    SUMMARY_FILE,
+    TASKS_FILE,
+    Summary,
+    atomic_write_bytes,
+)
 
 
 def write_returns(run_dir: Path, returns: np.ndarray) -> None:
     buf = io.BytesIO()
     np.save(buf, np.asarray(returns, dtype=np.float64))
     atomic_write_bytes(run_dir / RETURNS_FILE, buf.getvalue())
+
+
+def write_tasks(run_dir: Path, tasks: torch.Tensor, labels: torch.Tensor | None) -> None:
+    """``tasks.npy`` ``[T, task_dim]`` and, when the sequence has them, ``labels.npy`` ``[T]``."""
+    for name, value in ((TASKS_FILE, tasks), (LABELS_FILE, labels)):
+        if value is None:
+            continue
+        buf = io.BytesIO()
+        np.save(buf, value.detach().cpu().numpy())
+        atomic_write_bytes(run_dir / name, buf.getvalue())
 
 
 def write_summary(run_dir: Path, summary: Summary | dict[str, Any]) -> None:
