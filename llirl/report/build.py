@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from llirl.report import multiseed
 from llirl.report.figures import (
     CLUSTER_MAP_ENVS,
     cluster_map_figure,
@@ -172,6 +173,48 @@ def _cluster_maps(out: Path, groups: Sequence[RunGroup], settings: ReportSetting
     return files
 
 
+def _multiseed(
+    out: Path, groups: Sequence[RunGroup], settings: ReportSettings, colors: dict[str, Any]
+) -> list[Path]:
+    """Across seeds (rows with two or more): IQM and mean with intervals, P(LLIRL > baseline),
+    performance profiles; and the continual metrics and evaluation heatmaps of every row with
+    evaluations or task labels."""
+    files: list[Path] = []
+    if any(len(g.runs) >= 2 for g in groups):
+        if multiseed.rliable_available():
+            rows = multiseed.multiseed_rows(
+                groups,
+                reps=settings.bootstrap,
+                seed=settings.seed,
+                confidence=settings.confidence,
+                reference="llirl",
+            )
+            columns = list(rows[0]) if rows else ["env", "method"]
+            files.append(write_text(out / "multiseed.md", multiseed.markdown(rows, columns)))
+            files.append(write_text(out / "multiseed.csv", csv_text(rows)))
+            for env in dict.fromkeys(g.env for g in groups):
+                scores = {g.label: multiseed.score_matrix(g) for g in groups
+                          if g.env == env and len(g.runs) >= 2}  # fmt: skip
+                if scores:
+                    fig = multiseed.profile_figure(scores, colors, env)
+                    files += save_figure(fig, out / f"profiles_{slug(env)}", settings.formats)
+        else:
+            note = f"The multi-seed statistics need rliable: {multiseed.INSTALL_HINT}\n"
+            files.append(write_text(out / "multiseed.md", note))
+    continual = [g for g in groups if any(r.evals is not None or r.labels for r in g.runs)]
+    if continual:
+        rows = [multiseed.continual_row(g) for g in continual]
+        columns = ["env", "method", "seeds", *multiseed.CONTINUAL_COLUMNS]
+        files.append(write_text(out / "continual.md", multiseed.markdown(rows, columns)))
+        files.append(write_text(out / "continual.csv", csv_text(rows, columns)))
+        for g in continual:
+            fig = multiseed.eval_heatmap(g)
+            if fig is not None:
+                stem = out / f"eval_{slug(g.env)}_{slug(g.label)}"
+                files += save_figure(fig, stem, settings.formats)
+    return files
+
+
 def build_report(settings: ReportSettings) -> Report:
     """Reads the runs of ``settings.runs`` and writes the report into ``settings.out``.
 
@@ -194,4 +237,5 @@ def build_report(settings: ReportSettings) -> Report:
     for result in results:
         files += _env_figures(out, result, settings, colors)
     files += _cluster_maps(out, groups, settings)
+    files += _multiseed(out, groups, settings, colors)
     return Report(out=out, files=files, table=table, clusters=clusters, num_runs=len(runs))

@@ -20,7 +20,14 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from llirl.errors import ConfigError
-from llirl.rundir import CONFIG_FILE, REQUIRED_KEYS, RETURNS_FILE, SUMMARY_FILE
+from llirl.rundir import (
+    CONFIG_FILE,
+    EVAL_FILE,
+    EVAL_INFO_FILE,
+    REQUIRED_KEYS,
+    RETURNS_FILE,
+    SUMMARY_FILE,
+)
 
 log = logging.getLogger(__name__)
 
@@ -40,6 +47,15 @@ class Run:
     summary: dict[str, Any]
     returns: np.ndarray
     config: dict[str, Any] | None
+    #: ``eval.npy`` ``[E, J]`` and ``eval.json``, when the run evaluated (``eval.every > 0``).
+    evals: np.ndarray | None = None
+    eval_info: dict[str, Any] | None = None
+
+    @property
+    def labels(self) -> list[int] | None:
+        """The ground-truth task label of each period, when the sequence has them."""
+        labels = self.summary.get("labels")
+        return None if labels is None else [int(x) for x in labels]
 
     @property
     def method(self) -> str:
@@ -133,7 +149,23 @@ def load_run(run_dir: Path) -> Run:
     """Reads one run directory; raises :class:`ConfigError` (``runs``) on a malformed file."""
     summary = _read_summary(run_dir)
     returns = _read_returns(run_dir, int(summary["iterations"]))
-    return Run(path=run_dir, summary=summary, returns=returns, config=_read_config(run_dir))
+    evals, info = _read_evals(run_dir)
+    return Run(path=run_dir, summary=summary, returns=returns, config=_read_config(run_dir),
+               evals=evals, eval_info=info)  # fmt: skip
+
+
+def _read_evals(run_dir: Path) -> tuple[np.ndarray | None, dict[str, Any] | None]:
+    path, info_path = run_dir / EVAL_FILE, run_dir / EVAL_INFO_FILE
+    if not path.is_file() or not info_path.is_file():
+        return None, None
+    try:
+        evals = np.load(path, allow_pickle=False)
+        info = json.loads(info_path.read_text())
+    except (OSError, ValueError) as exc:
+        raise _fail(path, f"not readable with {EVAL_INFO_FILE} ({exc})") from exc
+    if evals.ndim != 2 or not isinstance(info, dict):
+        raise _fail(path, f"expected [E, J] with a JSON object beside, got {evals.shape}")
+    return np.asarray(evals, dtype=np.float64), info
 
 
 def _run_dirs(roots: Sequence[Path]) -> list[Path]:
