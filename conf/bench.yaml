@@ -15,8 +15,12 @@ bench:
   locomotion: [hopper, halfcheetah, ant]   # robots of the MuJoCo timings ([]: skip them)
   locomotion_rounds: 10       # episodes (100 control steps of m rows) per robot and side
   ppo_iterations: 5           # PPO iterations timed per robot
+  eval_every: 10              # the evaluation's share is computed at these settings (the run
+  eval_probe: 5               # config's defaults); the timed runs themselves do not evaluate
 
 progress: false
+eval:
+  every: 0
 
 hydra:
   output_subdir: null

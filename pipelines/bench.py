@@ -127,6 +127,34 @@ def llirl_inference(cfg: DictConfig, periods: int) -> list[float]:
         return [json.loads(line)["inference_s"] for line in lines]
 
 
+def evaluation_share(cfg: DictConfig, t_iteration: float) -> tuple[float, float, int]:
+    """``(share, seconds per task evaluation, task evaluations)``: the evaluation's share of a
+    paper-protocol LLIRL run (``T`` = 50 periods of 100 iterations) at ``bench.eval_every`` and
+    ``bench.eval_probe`` (the run config's defaults).
+
+    A task evaluation (LLIRL: exploration, scoring, one batch with the chosen policy) is timed on
+    a short run that evaluates after every period; a paper run's count follows from the
+    protocol: after every ``every``-th period each task seen so far and each probe, and once the
+    initial weights on the probes.
+    """
+    every, probe = int(cfg.bench.eval_every), int(cfg.bench.eval_probe)
+    if every < 1:
+        return 0.0, 0.0, 0
+    run_cfg = with_method(cfg, "llirl")
+    run_cfg.schedule.num_periods, run_cfg.schedule.tasks_file = 4, None
+    run_cfg.train.iterations, run_cfg.eval.every, run_cfg.eval.probe = 1, 1, probe
+    with tempfile.TemporaryDirectory() as tmp:
+        run = build_run(run_cfg, tmp)
+        run.train()
+        hook = run.evaluation
+        per_task = hook.seconds / max(hook.task_evaluations, 1)
+    periods, iterations = 50, 100
+    evaluated = [p for p in range(1, periods + 1) if p % every == 0 or p == periods]
+    count = sum(p + probe for p in evaluated) + probe
+    cost = count * per_task
+    return cost / (cost + periods * iterations * t_iteration), per_task, count
+
+
 def locomotion_rates(robot: Robot, m: int, horizon: int, rounds: int) -> tuple[float, float]:
     """Control steps per second (batched env, plain ``mj_step`` loop) over ``rounds`` episodes.
 
@@ -221,6 +249,13 @@ def main(cfg: DictConfig) -> float:
             f"LLIRL period-start inference over {periods} periods: median {1e3 * med:.0f} ms "
             f"({med / t_ours:.1f} CA policy iterations), max {1e3 * worst:.0f} ms "
             f"({worst / t_ours:.1f})"
+        )
+    share, per_task, count = evaluation_share(cfg, t_ours)
+    if count:
+        print(
+            f"evaluation (eval.every={cfg.bench.eval_every}, eval.probe={cfg.bench.eval_probe}): "
+            f"{1e3 * per_task:.0f} ms per task evaluation, {count} in a paper-protocol LLIRL run "
+            f"(T=50, 100 iterations): {100 * share:.1f}% of the run"
         )
     n_base = int(cfg.bench.baseline_iterations)
     if n_base:

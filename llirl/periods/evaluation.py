@@ -17,8 +17,8 @@ Files (rewritten atomically after each evaluation): ``eval.npy`` ``[E, J]`` (ret
 after the ``e``-th evaluated period, NaN where task ``j`` was not seen yet; the probe tasks are
 the last columns, always evaluated) and ``eval.json`` (the periods, the tasks and their labels,
 what answered on each: a cluster, or ``"current"`` / ``"universal"``, and ``reference``: the
-return of the actor's initial weights on every column, the from-scratch reference of the
-transfer metrics).
+return of the actor's initial weights on each probe task, the from-scratch reference of forward
+transfer; NaN on the sequence's tasks).
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ import copy
 import io
 import json
 import math
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -114,10 +115,13 @@ class EvaluationHook(TrainerHookBase):
         #: The actor's weights before any training: the from-scratch reference.
         self.initial = {k: v.detach().clone() for k, v in actor.state_dict().items()}
         self.collector = EpisodeCollector(self.env, self.scratch)
-        #: The initial weights' return on every column, measured at the first evaluation.
+        #: The initial weights' return on the probe columns (NaN elsewhere), at the first
+        #: evaluation.
         self.reference: list[float] | None = None
         self.rows: list[list[float]] = []
         self.records: list[dict[str, Any]] = []
+        #: Wall time spent evaluating and the task evaluations made (this session; not state).
+        self.seconds, self.task_evaluations = 0.0, 0
 
     # ---------------------------------------------------------------------------- hooks
     def register(self, trainer: Trainer, name: str = "evaluation") -> None:
@@ -155,10 +159,14 @@ class EvaluationHook(TrainerHookBase):
     @torch.no_grad()
     def evaluate(self, period: int) -> list[float]:
         """Evaluates after ``period`` (0-based): every column seen by then, and the probes."""
-        if self.reference is None:
-            self.reference = [self._return_on(j, initial=True)[0] for j in range(self.num_columns)]
+        start = time.perf_counter()
         seen = set(self.columns[: period + 1])
         first_probe = int(self.seen_tasks.shape[0])
+        if self.reference is None:  # the probes' from-scratch reference, once
+            self.task_evaluations += self.num_columns - first_probe
+            self.reference = [math.nan] * first_probe + [
+                self._return_on(j, initial=True)[0] for j in range(first_probe, self.num_columns)
+            ]
         row = [math.nan] * self.num_columns
         answers: dict[str, Any] = {}
         for column in range(self.num_columns):
@@ -168,6 +176,8 @@ class EvaluationHook(TrainerHookBase):
         self.rows.append(row)
         self.records.append({"period": period + 1, "answers": answers})
         self.write()
+        self.seconds += time.perf_counter() - start
+        self.task_evaluations += len(answers)
         return row
 
     # ----------------------------------------------------------------------------- files

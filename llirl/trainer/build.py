@@ -308,7 +308,7 @@ def register_period_protocol(run: LifelongRun) -> None:
     trainer.register_module("method", method)  # the method's state is part of the trainer's
     for hook in method.hooks():
         hook.register(trainer)
-    evaluation = build_evaluation(run)
+    run.evaluation = evaluation = build_evaluation(run)
     if evaluation is not None:  # in the persist phase, before the checkpoint: its state is saved
         evaluation.register(trainer)
     clock.add_listener(RunPersister(run), phase="persist")

@@ -95,6 +95,8 @@ class LifelongRun:
     factories: RunFactories
     #: The ground-truth task label of each period (``None``: the sequence has none).
     labels: torch.Tensor | None = None
+    #: The periodic evaluation (``eval.every > 0``), an ``EvaluationHook``.
+    evaluation: Any = None
     wall_time_s: float = 0.0
     #: The command that resumes this run, written into unfinished summaries.
     resume_command: str | None = None
