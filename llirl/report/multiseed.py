@@ -26,6 +26,7 @@ import numpy as np
 
 from llirl.report.continual import ContinualMetrics, continual_metrics
 from llirl.report.groups import RunGroup
+from llirl.report.paper import paper_return
 from llirl.report.runs import Run
 
 INSTALL_HINT = "pip install -e '.[stats]'"
@@ -172,8 +173,9 @@ def continual_row(group: RunGroup) -> dict[str, Any]:
 def multiseed_rows(
     groups: Sequence[RunGroup], *, reps: int, seed: int, confidence: float, reference: str
 ) -> list[dict[str, Any]]:
-    """One row per method and env with at least two seeds: IQM and mean with intervals, and
-    ``P(reference > row)`` for the other rows of the env."""
+    """One row per method and env with at least two seeds: IQM and mean with intervals,
+    ``P(reference > row)`` against the reference row with the same other settings, and the
+    paper's number (rows that differ from the defaults in other settings have none)."""
     rows: list[dict[str, Any]] = []
     for env in dict.fromkeys(g.env for g in groups):
         multi = [g for g in groups if g.env == env and len(g.runs) >= 2]
@@ -181,18 +183,23 @@ def multiseed_rows(
             continue
         scores = {g.label: score_matrix(g) for g in multi}
         stats = aggregates(scores, reps=reps, seed=seed, confidence=confidence)
-        ref = next((g.label for g in multi if g.method == reference), None)
+        labels = {g.label for g in multi}
         for g in multi:
+            # the reference row with the same other settings ("llirl (x=1)" for "ca (x=1)")
+            suffix = g.label[len(g.method) :] if g.label.startswith(g.method) else ""
+            ref = reference + suffix if reference + suffix in labels else None
             p_better = "—"
             if ref is not None and g.label != ref:
                 p = improvement(scores[ref], scores[g.label], reps=reps, seed=seed,
                                 confidence=confidence)  # fmt: skip
                 p_better = p.text()
+            paper = None if suffix else paper_return(g.method, env)  # rows of other settings
             rows.append({
                 "env": env, "method": g.label, "seeds": len(g.runs),
                 "IQM [95% CI]": stats[g.label]["iqm"].text(),
                 "mean [95% CI]": stats[g.label]["mean"].text(),
                 f"P({reference} > row)": p_better,
+                "paper": "—" if paper is None else f"{paper:.2f}",
             })  # fmt: skip
     return rows
 
@@ -260,6 +267,6 @@ def eval_heatmap(group: RunGroup) -> Any | None:
     ax.set_yticks(range(shape[0]), [str(p) for p in periods])
     ax.set_xlabel("task (order of first visit; probe tasks after the dashed line)")
     ax.set_ylabel("after period")
-    ax.set_title(f"{group.env}, {group.label}: start-of-period return ({len(evals)} seeds)")
+    ax.set_title(f"{group.env}, {group.label}\nstart-of-period return, mean of {len(evals)} seeds")
     fig.colorbar(image, ax=ax, label="return")
     return fig
