@@ -33,6 +33,20 @@ SCHEDULE_KINDS: tuple[str, ...] = ("iid", "recurring", "cyclic", "blocks", "drif
 SCHEDULE_ORDERS: tuple[str, ...] = ("random", "cyclic")
 
 
+@dataclass
+class SequenceSpec:
+    """The settings of a generated task sequence (``schedule.*``; see
+    :mod:`llirl.envs.sequences`). The run config's schedule schema builds on it, so its fields
+    and defaults live here only."""
+
+    kind: str = "iid"
+    num_tasks: int = 3
+    jitter: float = 0.0
+    order: str = "random"
+    block: int = 5
+    step: float = 0.05
+
+
 @dataclass(frozen=True)
 class Range:
     """A numeric setting's allowed values: ``test(value)`` holds; ``text`` says it in words."""

@@ -14,21 +14,17 @@ from typing import Any, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
+from llirl.choices import SequenceSpec
+
 # Hydra's structured configs need ``typing.Optional`` / ``List`` at runtime on Python 3.10, so
 # the annotations below avoid the ``X | None`` spelling.
 
 
 @dataclass
-class ScheduleSchema:
+class ScheduleSchema(SequenceSpec):
     num_periods: Optional[int] = None  # noqa: UP045
     tasks_file: Optional[str] = None  # noqa: UP045
     label_column: bool = False
-    kind: str = "iid"
-    num_tasks: int = 3
-    jitter: float = 0.0
-    order: str = "random"
-    block: int = 5
-    step: float = 0.05
 
 
 @dataclass

@@ -20,29 +20,15 @@ has no recurring tasks to name (``drift``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import torch
 
-from llirl.choices import SCHEDULE_KINDS, SCHEDULE_ORDERS
+from llirl.choices import SCHEDULE_KINDS, SCHEDULE_ORDERS, SequenceSpec
 from llirl.envs.tasks import TaskSampler
 
 #: The sequence kinds of ``schedule.kind`` (the config checks against the same list).
 SCHEDULES: tuple[str, ...] = SCHEDULE_KINDS
 #: The orders of a ``recurring`` sequence.
 ORDERS: tuple[str, ...] = SCHEDULE_ORDERS
-
-
-@dataclass(frozen=True)
-class SequenceSpec:
-    """The settings of a task sequence (``schedule.*``)."""
-
-    kind: str = "iid"
-    num_tasks: int = 3
-    jitter: float = 0.0
-    order: str = "random"
-    block: int = 5
-    step: float = 0.05
 
 
 def _clip(tasks: torch.Tensor, sampler: TaskSampler) -> torch.Tensor:

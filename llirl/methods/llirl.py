@@ -32,10 +32,11 @@ from llirl.methods.llirl_hooks import (
     NewPolicyInit,
     PolicyComparison,
     PolicyWriteBackHook,
+    exploration_windows,
 )
 from llirl.mixture.conjugate import ConjugateEnvMixture
 from llirl.mixture.mixture import EnvModelMixture, InferenceResult
-from llirl.mixture.models import MODEL_KINDS, build_windows, output_dim
+from llirl.mixture.models import MODEL_KINDS, output_dim
 from llirl.periods import metrics as names
 from llirl.policies.exploration import ExplorationPolicy
 from llirl.policies.gaussian import UniformPolicy
@@ -195,15 +196,14 @@ class LLIRL(LifelongMethod):
         base = env.base_env if isinstance(env, TransformedEnv) else env
         bounds = (float(base.action_low), float(base.action_high))
         explorer = EpisodeCollector(env, UniformPolicy(*bounds, base.act_dim, generator=generator))
-        xs, ys, eps, offset = [], [], [], 0
-        for _ in range(self.explore_episodes or 1):
-            batch = explorer.rollout()
-            x, y, ep = build_windows(batch, self.kind, self.window, action_bounds=bounds)
-            xs.append(x)
-            ys.append(y)
-            eps.append(ep + offset)
-            offset += batch.shape[0]
-        cluster = self.mixture.score(torch.cat(xs), torch.cat(ys), torch.cat(eps)).cluster
+        x, y, episodes, _ = exploration_windows(
+            explorer.rollout,
+            self.explore_episodes or 1,
+            self.kind,
+            self.window,
+            action_bounds=bounds,
+        )
+        cluster = self.mixture.score(x, y, episodes).cluster
         return self.library.policies[cluster], {"cluster": cluster + 1}
 
     def _record(self, period: int, result: InferenceResult, record: dict[str, Any]) -> None:

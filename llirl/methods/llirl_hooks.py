@@ -35,6 +35,31 @@ from llirl.periods.state import LifelongState
 from llirl.policies.exploration import sampling_from
 
 
+def exploration_windows(
+    draw: Callable[[], TensorDictBase],
+    batches: int,
+    model: str,
+    window: int,
+    *,
+    action_bounds: tuple[float, float] | None = None,
+    mask_key: NestedKey = MASK_KEY,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, int]:
+    """``batches`` exploration batches from ``draw()`` as the mixture's data: ``(X, Y, episode
+    of each row, env steps)``, episodes numbered across the batches."""
+    xs, ys, eps, steps, offset = [], [], [], 0, 0
+    for _ in range(batches):
+        batch = draw()
+        require_keys(batch, WINDOW_KEYS, "the exploration batch")
+        episodes = as_episodes(batch, mask_key=mask_key)
+        steps += int(episodes.get(MASK_KEY).sum())
+        x, y, ep = build_windows(episodes, model, window, action_bounds=action_bounds)
+        xs.append(x)
+        ys.append(y)
+        eps.append(ep + offset)
+        offset += episodes.shape[0]
+    return torch.cat(xs), torch.cat(ys), torch.cat(eps), steps
+
+
 class PolicyComparison:
     """Measures how well a policy starts on the new environment: the mean return of one batch
     of ``m`` episodes, run on a scratch copy of the actor, its noise from its own generator.
@@ -165,20 +190,14 @@ class ClusterInferenceHook(TrainerHookBase):
 
     def explore(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, int]:
         """Runs the exploration batches; returns ``(X, Y, episode ids, env steps)``."""
-        xs, ys, eps, steps, offset = [], [], [], 0, 0
-        for _ in range(self.explore_batches):
-            batch = self._draw()
-            require_keys(batch, WINDOW_KEYS, "ClusterInferenceHook's exploration batch")
-            episodes = as_episodes(batch, mask_key=self.mask_key)
-            steps += int(episodes.get(MASK_KEY).sum())
-            x, y, ep = build_windows(
-                episodes, self.model, self.window, action_bounds=self.action_bounds
-            )
-            xs.append(x)
-            ys.append(y)
-            eps.append(ep + offset)
-            offset += episodes.shape[0]
-        return torch.cat(xs), torch.cat(ys), torch.cat(eps), steps
+        return exploration_windows(
+            self._draw,
+            self.explore_batches,
+            self.model,
+            self.window,
+            action_bounds=self.action_bounds,
+            mask_key=self.mask_key,
+        )
 
     def _new_policy(
         self, result: InferenceResult

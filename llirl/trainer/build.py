@@ -8,9 +8,10 @@ its schedule, the method, the actor, the learner (loss, advantage, optimiser) on
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -22,10 +23,11 @@ from torchrl.envs import TransformedEnv
 from torchrl.record.loggers import Logger
 from torchrl.trainers import DefaultOptimizationStepper, Trainer
 
+from llirl.choices import SequenceSpec
 from llirl.collectors.episodes import EpisodeCollector
 from llirl.config import resolve_num_periods, validate_run_config
 from llirl.envs.batched import BatchedTaskEnv
-from llirl.envs.sequences import SequenceSpec, generate_tasks
+from llirl.envs.sequences import generate_tasks
 from llirl.envs.tasks import load_tasks_file
 from llirl.errors import ConfigError
 from llirl.methods.base import LifelongMethod, RunInfo
@@ -39,7 +41,7 @@ from llirl.trainer.lifelong import LifelongRun, RunFactories, RunPersister
 from llirl.transforms.task_schedule import TaskSchedule
 
 #: The ``schedule`` keys that describe a generated sequence (:class:`SequenceSpec`).
-SEQUENCE_KEYS = ("kind", "num_tasks", "jitter", "order", "block", "step")
+SEQUENCE_KEYS = tuple(f.name for f in dataclasses.fields(SequenceSpec))
 #: Keys of an environment node that are not constructor arguments.
 ENV_META_KEYS = ("name", "model", "explore_episodes")
 
@@ -199,7 +201,12 @@ def run_info(cfg: DictConfig) -> RunInfo:
 
 def build_learner(
     cfg: DictConfig, actor: Any, env: BatchedTaskEnv
-) -> tuple[torch.nn.Module, Any, torch.optim.Optimizer, functools.partial[Any]]:
+) -> tuple[
+    torch.nn.Module,
+    Any,
+    torch.optim.Optimizer,
+    Callable[[Iterable[torch.nn.Parameter]], torch.optim.Optimizer],
+]:
     """``(loss, advantage hook or None, optimiser, optimiser factory)`` of ``cfg.learner``."""
     loss = instantiate_node(cfg.learner.loss, "learner.loss", actor=actor)
     if hasattr(actor, "observation_key") and hasattr(loss.tensor_keys, "observation"):
@@ -214,7 +221,7 @@ def build_learner(
         return instantiate_node(cfg.learner.optimizer, "learner.optimizer", params=params)
 
     optimizer = make_optimizer(actor.parameters())
-    return loss, advantage, optimizer, functools.partial(make_optimizer)
+    return loss, advantage, optimizer, make_optimizer
 
 
 def build_run(cfg: DictConfig, run_dir: str | Path) -> LifelongRun:
