@@ -204,6 +204,10 @@ def _validate_method(cfg: DictConfig) -> None:
             raise ConfigError(
                 "method.model_hidden", f"must be a list of integers >= 1, got {hidden!r}"
             )
+    if "shared" in method:
+        shared = _get(cfg, "method.shared")
+        if not OmegaConf.is_list(shared) or not all(isinstance(n, str) and n for n in shared):
+            raise ConfigError("method.shared", f"must be a list of parameter names, got {shared!r}")
 
 
 def resolve_num_periods(cfg: DictConfig, file_rows: int | None) -> int:

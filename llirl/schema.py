@@ -136,6 +136,7 @@ class LLIRLSchema:
     new_policy_init: str = "from_best"
     start: str = "compare"
     keep_optimizer_state: bool = True
+    shared: list[str] = field(default_factory=list)
 
 
 @dataclass

@@ -142,3 +142,47 @@ def test_other_float_dtypes_are_cast():
     a = ConjugateEnvMixture(2, 1).infer(x.double(), y.double(), ep)
     b = ConjugateEnvMixture(2, 1).infer(x, y, ep)
     assert a.log_likelihood == b.log_likelihood
+
+
+#: Three Type II layouts, each with a puddle across the start-goal diagonal.
+_LAYOUTS = (
+    ((-0.2, -0.2), (0.3, -0.3), (-0.3, 0.3)),
+    ((0.1, 0.1), (0.35, -0.1), (-0.1, 0.4)),
+    ((0.3, 0.3), (-0.3, 0.1), (0.1, -0.35)),
+)
+
+
+def _directed_episodes(layout: int, generator: torch.Generator, m: int = 16) -> tuple:
+    """``(X, Y, episode)`` for ``g2`` from ``m`` episodes of a fixed explorer heading for the
+    goal with Gaussian noise (std 0.05) on the navigation Type II dynamics."""
+    from llirl.envs.navigation import navigation_step
+
+    centres = torch.tensor(_LAYOUTS[layout]).expand(m, 3, 2)
+    goal = torch.tensor([0.5, 0.5]).expand(m, 2)
+    position = torch.tensor([-0.5, -0.5]).expand(m, 2).clone()
+    alive = torch.ones(m, dtype=torch.bool)
+    xs, ys, eps = [], [], []
+    for _ in range(100):
+        heading = (goal - position) / (goal - position).norm(dim=-1, keepdim=True).clamp_min(1e-6)
+        action = (0.1 * heading + 0.05 * torch.randn(m, 2, generator=generator)).clamp(-0.1, 0.1)
+        moved, _, done, _ = navigation_step(position, action, goal, centres)
+        xs.append(torch.cat([position, action], -1)[alive])
+        ys.append(moved[alive])
+        eps.append(torch.arange(m)[alive])
+        alive, position = alive & ~done, moved
+    return torch.cat(xs), torch.cat(ys), torch.cat(eps)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_puddle_layouts_are_told_apart_when_the_explorer_meets_them(seed):
+    """Type II layouts differ only where the agent is blocked. An explorer that heads for the
+    goal is blocked on a large share of its steps, at places that depend on the layout, and the
+    same explorer in every period makes the periods' data comparable: counted per sample, the
+    evidence then recovers the layouts exactly (the real runs lack such an explorer: uniform
+    actions rarely meet a puddle, and the learner's policy moves from period to period)."""
+    truth = [0, 1, 2, 0, 1, 2, 2, 0, 1]
+    g = torch.Generator().manual_seed(seed)
+    mix = ConjugateEnvMixture(4, 2, likelihood="sum", generator=torch.Generator().manual_seed(seed))
+    found = [mix.infer(*_directed_episodes(k, g)).cluster for k in truth]
+    assert adjusted_rand_score(truth, found) == 1.0, found
+    assert mix.num_clusters == 3

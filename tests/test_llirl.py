@@ -263,3 +263,28 @@ def test_zeta_sets_the_number_of_clusters_on_iid_goals():
             mixture.infer(x, y, episodes)
         counts.append(mixture.num_clusters)
     assert counts[0] == 1 and counts == sorted(counts) and counts[-1] > counts[1], counts
+
+
+def test_a_shared_trunk_stays_in_the_actor_and_the_heads_in_the_library(tmp_path):
+    r, s = run(
+        tmp_path, "method=llirl", "method.zeta=inf", "schedule.num_periods=3",
+        "method.shared=[trunk,log_std]", *SMALL_MODELS,
+    )  # fmt: skip
+    library, live = r.method.library, r.actor.state_dict()
+    assert library.shared == ("mean_net.0", "mean_net.2", "log_std")
+    assert s["num_clusters"] == 3
+    for cluster in range(3):
+        policy = library.policy(cluster, r.actor)
+        for name in ("mean_net.0.weight", "mean_net.2.bias", "log_std"):
+            assert torch.equal(policy[name], live[name])
+        head = library.policies[cluster]["mean_net.4.weight"]
+        assert torch.equal(policy["mean_net.4.weight"], head)
+    heads = [library.policies[c]["mean_net.4.weight"] for c in range(3)]
+    assert not torch.equal(heads[0], heads[1]) and not torch.equal(heads[1], heads[2])
+
+
+def test_shared_names_that_match_nothing_are_refused_by_setting(tmp_path):
+    from llirl.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"method.shared: \['head'\] match no entry.*mean_net"):
+        run(tmp_path, "method=llirl", "method.shared=[head]", *SMALL_MODELS)

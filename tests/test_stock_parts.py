@@ -196,6 +196,46 @@ def test_the_library_swaps_only_its_modules_share_of_the_optimiser():
         library.add(actor.state_dict(), optimizer.state_dict())
 
 
+def test_shared_parameters_stay_live_across_clusters():
+    """A two-layer net whose first layer is shared: loading a cluster swaps only the second
+    layer; the first keeps its live values and its Adam state, the comparison's candidate sees
+    the same merge, and a name that matches nothing is refused listing the entries."""
+    net = torch.nn.Sequential(torch.nn.Linear(2, 3), torch.nn.Linear(3, 1))
+    optimizer = torch.optim.Adam(net.parameters(), lr=0.1)
+    library = PolicyLibrary(shared=["0"])
+    library.check_shared(net)
+    with torch.no_grad():
+        for p in net.parameters():
+            p.fill_(1.0)
+    library.add(net.state_dict())  # cluster 0: everything 1
+    library.load(0, net, optimizer)
+    optimizer.zero_grad()
+    net(torch.ones(1, 2)).sum().backward()
+    optimizer.step()  # Adam's first step moves every entry by lr: 1 -> 0.9
+    library.store(net, optimizer)
+    with torch.no_grad():
+        for p in net.parameters():
+            p.fill_(5.0)
+    library.add(net.state_dict())  # cluster 1: everything 5, no optimiser state
+    library.load(1, net, optimizer)
+    assert torch.equal(net[0].weight, torch.full((3, 2), 5.0))  # shared: live values kept
+    assert torch.equal(net[1].weight, torch.full((1, 3), 5.0))
+    assert all(float(optimizer.state[p]["step"]) == 1.0 for p in net[0].parameters())
+    assert all(p not in optimizer.state for p in net[1].parameters())
+    library.store(net, optimizer)
+    library.load(0, net, optimizer)
+    assert torch.equal(net[0].weight, torch.full((3, 2), 5.0))
+    assert torch.allclose(net[1].weight, torch.full((1, 3), 0.9))
+    assert all(float(optimizer.state[p]["step"]) == 1.0 for p in net[1].parameters())
+    candidate = library.policy(1, net)
+    assert torch.equal(candidate["0.weight"], net[0].weight)
+    assert torch.equal(candidate["1.weight"], torch.full((1, 3), 5.0))
+    with pytest.raises(ValueError, match=r"shared: \['trunk'\] match no entry.*0.weight"):
+        PolicyLibrary(shared=["trunk"]).check_shared(net)
+    with pytest.raises(TypeError, match="list of names"):
+        PolicyLibrary(shared="0")
+
+
 def stock_actor():
     net = torch.nn.Sequential(MLP(in_features=1, out_features=2, num_cells=[8]),
                               NormalParamExtractor())  # fmt: skip

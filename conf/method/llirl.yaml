@@ -38,3 +38,5 @@ new_policy_init: from_best    # a new cluster's policy: from_best | from_last | 
 start: compare                # cluster: start each period from the cluster's policy (the paper);
                               # compare: one batch with it and one with the last-trained policy, start from the better
 keep_optimizer_state: true    # keep the learner's optimiser state per cluster
+shared: []                    # actor entries every cluster shares (names or module prefixes): [] keeps whole
+                              # policies apart (the paper); e.g. [log_std] or [mean_net.0, mean_net.2, log_std]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+from collections.abc import Sequence
 from typing import Any
 
 import torch
@@ -32,6 +33,11 @@ def _parameters_in(module: nn.Module, optimizer: torch.optim.Optimizer) -> list[
     return params
 
 
+def _under(name: str, prefix: str) -> bool:
+    """Whether ``state_dict`` entry ``name`` is ``prefix`` or lies in the module ``prefix``."""
+    return name == prefix or name.startswith(prefix + ".")
+
+
 def _copy_state(state: dict[str, Any] | None) -> dict[str, Any] | None:
     return None if state is None else _clone(state)
 
@@ -49,20 +55,52 @@ class PolicyLibrary:
     critic the library does not swap keeps the critic's state (Adam's moments and step count)
     exactly as the learner left it.
 
+    Parameters named in ``shared`` are not swapped: one copy of them lives in the actor and
+    goes on learning in every period, whichever cluster is active (a trunk shared by per-cluster
+    heads, or one exploration noise for the whole library), together with its optimiser state.
+    The rest of each policy is the cluster's own.
+
     Args:
         keep_optimizer_state: store the optimiser's state with each policy and restore it with
             the policy; otherwise the policy's optimiser state is cleared at every load.
             Defaults to ``True``.
+        shared: parameter names (``"log_std"``) or module prefixes (``"mean_net.0"``) of the
+            actor's ``state_dict`` that all clusters share. Defaults to none (the paper).
     """
 
-    def __init__(self, *, keep_optimizer_state: bool = True) -> None:
+    def __init__(self, *, keep_optimizer_state: bool = True, shared: Sequence[str] = ()) -> None:
         self.keep_optimizer_state = bool(keep_optimizer_state)
+        if isinstance(shared, str):
+            raise TypeError(f"shared must be a list of names, got the string {shared!r}")
+        self.shared = tuple(str(name) for name in shared)
         self.policies: list[dict[str, torch.Tensor]] = []
         self.optimizer_states: list[OptimizerShare | None] = []
         self.active: int | None = None
 
     def __len__(self) -> int:
         return len(self.policies)
+
+    def is_shared(self, name: str) -> bool:
+        """Whether the ``state_dict`` entry ``name`` belongs to the shared part."""
+        return any(_under(name, p) for p in self.shared)
+
+    def check_shared(self, actor: nn.Module) -> None:
+        """Refuses ``shared`` names that match nothing in ``actor``, listing what it has."""
+        names = list(actor.state_dict())
+        unknown = [p for p in self.shared if not any(_under(n, p) for n in names)]
+        if unknown:
+            raise ValueError(
+                f"shared: {unknown} match no entry of the policy's state_dict; it has {names}"
+            )
+
+    def policy(self, cluster: int, actor: nn.Module) -> dict[str, torch.Tensor]:
+        """Cluster ``cluster``'s policy as :meth:`load` puts it into ``actor``: its own weights,
+        and the shared ones as the actor holds them now."""
+        stored = self.policies[cluster]
+        if not self.shared:
+            return stored
+        live = actor.state_dict()
+        return {k: live[k] if self.is_shared(k) else v for k, v in stored.items()}
 
     @staticmethod
     def share(actor: nn.Module, optimizer: torch.optim.Optimizer) -> OptimizerShare:
@@ -89,10 +127,12 @@ class PolicyLibrary:
         return len(self.policies) - 1
 
     def load(self, cluster: int, actor: nn.Module, optimizer: torch.optim.Optimizer | None) -> None:
-        """Puts cluster ``cluster``'s policy (and its optimiser share) into the live actor."""
-        actor.load_state_dict(self.policies[cluster])
+        """Puts cluster ``cluster``'s policy (and its optimiser share) into the live actor; the
+        shared parameters and their optimiser state stay as they are."""
+        actor.load_state_dict(self.policy(cluster, actor))
         if optimizer is not None:
             params = _parameters_in(actor, optimizer)
+            names = [name for name, _ in actor.named_parameters()]
             saved = self.optimizer_states[cluster] if self.keep_optimizer_state else None
             states = saved if saved is not None else [None] * len(params)
             if len(states) != len(params):
@@ -100,7 +140,9 @@ class PolicyLibrary:
                     f"cluster {cluster}'s optimiser share has {len(states)} parameters, the "
                     f"module {len(params)}"
                 )
-            for param, state in zip(params, states, strict=True):
+            for name, param, state in zip(names, params, states, strict=True):
+                if self.is_shared(name):
+                    continue
                 if state is None:
                     optimizer.state.pop(param, None)
                 else:

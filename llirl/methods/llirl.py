@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import inspect
 import json
+from collections.abc import Sequence
 from typing import Any
 
 import torch
@@ -25,6 +26,7 @@ from llirl.choices import (
     check_settings,
 )
 from llirl.collectors.episodes import EpisodeCollector
+from llirl.errors import ConfigError
 from llirl.methods.base import LifelongMethod, RunContext
 from llirl.methods.library import PolicyLibrary
 from llirl.methods.llirl_hooks import (
@@ -89,6 +91,11 @@ class LLIRL(LifelongMethod):
             or ``"compare"`` (one batch with it and one with the policy trained last; the period
             starts from the better; see :class:`PolicyComparison`).
         keep_optimizer_state: keep the learner's optimiser state per cluster.
+        shared: entries of the actor's ``state_dict`` (names or module prefixes) that every
+            cluster shares instead of keeping its own (see :class:`PolicyLibrary`): ``[]`` (the
+            paper) keeps whole policies apart; ``["log_std"]`` shares the exploration noise;
+            ``["trunk", "log_std"]`` a trunk under per-cluster output layers (``"trunk"``: the
+            actor's ``trunk()`` list, every layer of the mean network but the last).
         **mixture_settings: the chosen mixture's own settings (``zeta``, ``likelihood``,
             ``normalise``, ...; ``model_hidden`` is the MLPs' ``hidden``), passed to it as they
             are; those of the other mixture kind are ignored, unknown ones refused.
@@ -107,6 +114,7 @@ class LLIRL(LifelongMethod):
         new_policy_init: NewPolicyInit = "from_best",
         start: StartMode = "compare",
         keep_optimizer_state: bool = True,
+        shared: Sequence[str] = (),
         **mixture_settings: Any,
     ) -> None:
         super().__init__()
@@ -129,6 +137,9 @@ class LLIRL(LifelongMethod):
         self.new_policy_init = new_policy_init
         self.start = start
         self.keep_optimizer_state = bool(keep_optimizer_state)
+        if isinstance(shared, str):
+            raise TypeError(f"shared must be a list of names, got the string {shared!r}")
+        self.shared = [str(name) for name in shared]
         self.records: list[dict[str, Any]] = []
 
     def setup(self, run: RunContext) -> None:
@@ -151,7 +162,13 @@ class LLIRL(LifelongMethod):
         self.mixture = mixture_class(
             *dims, generator=models, device=env.device, **self.mixture_settings
         )
-        self.library = PolicyLibrary(keep_optimizer_state=self.keep_optimizer_state)
+        self.library = PolicyLibrary(
+            keep_optimizer_state=self.keep_optimizer_state, shared=self._shared_names(run.actor)
+        )
+        try:
+            self.library.check_shared(run.actor)
+        except ValueError as exc:  # named as the setting is typed
+            raise ConfigError("method.shared", str(exc).removeprefix("shared: ")) from exc
         uniform = UniformPolicy(
             env.action_low, env.action_high, env.act_dim, generator=run.generators["explore"]
         )
@@ -181,6 +198,24 @@ class LLIRL(LifelongMethod):
         )
         self.write_back = PolicyWriteBackHook(self.library, run.actor, run.optimizer)
 
+    def _shared_names(self, actor: torch.nn.Module) -> list[str]:
+        """``shared`` with the alias ``"trunk"`` replaced by the actor's own list (``trunk()``:
+        every layer but the output layer, for :class:`~llirl.policies.GaussianMLPActor`)."""
+        names: list[str] = []
+        for name in self.shared:
+            if name != "trunk":
+                names.append(name)
+                continue
+            trunk = getattr(actor, "trunk", None)
+            if not callable(trunk):
+                raise ConfigError(
+                    "method.shared",
+                    f"'trunk' needs an actor with a trunk() method, {type(actor).__name__} has "
+                    f"none; name its entries instead: {list(actor.state_dict())}",
+                )
+            names.extend(trunk())
+        return names
+
     def hooks(self) -> list[TrainerHookBase]:
         return [self.inference, self.write_back]
 
@@ -204,7 +239,7 @@ class LLIRL(LifelongMethod):
             action_bounds=bounds,
         )
         cluster = self.mixture.score(x, y, episodes).cluster
-        return self.library.policies[cluster], {"cluster": cluster + 1}
+        return self.library.policy(cluster, self.run.actor), {"cluster": cluster + 1}
 
     def _record(self, period: int, result: InferenceResult, record: dict[str, Any]) -> None:
         run = self.run

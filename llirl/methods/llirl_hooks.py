@@ -231,7 +231,7 @@ class ClusterInferenceHook(TrainerHookBase):
         """
         if self.comparison is None or last is None:
             return "cluster", None, 0
-        candidate = self.library.policies[cluster]
+        candidate = self.library.policy(cluster, self.actor)
         live = self.actor.state_dict()
         if all(torch.equal(candidate[k], live[k]) for k in live):
             return "cluster", None, 0

@@ -117,6 +117,12 @@ class GaussianMLPActor(TensorDictModuleBase):
         self.log_std = nn.Parameter(torch.full((self.act_dim,), math.log(init_std)))
         self.generator = generator
 
+    def trunk(self) -> list[str]:
+        """The ``state_dict`` prefixes of every layer of the mean network but the last: what a
+        policy library can share while each cluster keeps its own output layer."""
+        linear = [i for i, layer in enumerate(self.mean_net) if isinstance(layer, nn.Linear)]
+        return [f"mean_net.{i}" for i in linear[:-1]]
+
     @torch.no_grad()
     def reset_parameters(self, generator: torch.Generator | None = None) -> None:
         """Draws fresh initial weights (Xavier-uniform, zero biases, ``std = init_std``)."""
