@@ -204,10 +204,16 @@ def _validate_method(cfg: DictConfig) -> None:
             raise ConfigError(
                 "method.model_hidden", f"must be a list of integers >= 1, got {hidden!r}"
             )
-    if "shared" in method:
-        shared = _get(cfg, "method.shared")
-        if not OmegaConf.is_list(shared) or not all(isinstance(n, str) and n for n in shared):
-            raise ConfigError("method.shared", f"must be a list of parameter names, got {shared!r}")
+    for key in ("shared", "graft"):
+        names = _get(cfg, f"method.{key}") if key in method else []
+        if not OmegaConf.is_list(names) and names != []:
+            raise ConfigError(f"method.{key}", f"must be a list of parameter names, got {names!r}")
+        if not all(isinstance(n, str) and n for n in names):
+            raise ConfigError(f"method.{key}", f"must be a list of parameter names, got {names!r}")
+    if "graft" in method and _get(cfg, "method.graft") and _get(cfg, "method.start") != "compare":
+        raise ConfigError(
+            "method.graft", "is a candidate of the start comparison: needs method.start=compare"
+        )
 
 
 def resolve_num_periods(cfg: DictConfig, file_rows: int | None) -> int:

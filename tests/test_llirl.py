@@ -288,3 +288,20 @@ def test_shared_names_that_match_nothing_are_refused_by_setting(tmp_path):
 
     with pytest.raises(ConfigError, match=r"method.shared: \['head'\] match no entry.*mean_net"):
         run(tmp_path, "method=llirl", "method.shared=[head]", *SMALL_MODELS)
+
+
+def test_the_graft_is_a_third_start_candidate(tmp_path):
+    """With ``graft``, each comparison runs a third batch (the cluster's output layer on the
+    trunk trained last), and revisits start from the best of the three."""
+    sites = torch.tensor([[0.4, 0.4], [-0.4, -0.4]])
+    tasks, _ = _recurring(sites, 4, seed=0)
+    path = tmp_path / "tasks.npy"
+    np.save(path, tasks.numpy())
+    r, _ = run(tmp_path / "g", "method=llirl", "method.graft=[trunk,log_std]",
+               f"schedule.tasks_file={path}", "schedule.num_periods=4", "seed=1")  # fmt: skip
+    compared = [rec for rec in r.method.records if rec["start_returns"] is not None]
+    assert compared and all(len(rec["start_returns"]) == 3 for rec in compared)
+    for rec in compared:
+        returns = dict(zip(("cluster", "last", "graft"), rec["start_returns"], strict=True))
+        if not rec["expanded"]:
+            assert returns[rec["start"]] == max(returns.values())

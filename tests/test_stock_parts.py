@@ -227,6 +227,11 @@ def test_shared_parameters_stay_live_across_clusters():
     assert torch.equal(net[0].weight, torch.full((3, 2), 5.0))
     assert torch.allclose(net[1].weight, torch.full((1, 3), 0.9))
     assert all(float(optimizer.state[p]["step"]) == 1.0 for p in net[1].parameters())
+    library.store(net, optimizer)
+    library.load(1, net, optimizer, keep=["1"])  # for this load, layer 1 stays live too
+    assert torch.equal(net[0].weight, torch.full((3, 2), 5.0))
+    assert torch.allclose(net[1].weight, torch.full((1, 3), 0.9))
+    assert all(float(optimizer.state[p]["step"]) == 1.0 for p in net[1].parameters())
     candidate = library.policy(1, net)
     assert torch.equal(candidate["0.weight"], net[0].weight)
     assert torch.equal(candidate["1.weight"], torch.full((1, 3), 5.0))

@@ -38,6 +38,17 @@ def _under(name: str, prefix: str) -> bool:
     return name == prefix or name.startswith(prefix + ".")
 
 
+def check_entries(names: Sequence[str], module: nn.Module, setting: str) -> None:
+    """Refuses ``names`` (entries or module prefixes) that match nothing in ``module``'s
+    ``state_dict``, naming ``setting`` and listing the entries it has."""
+    entries = list(module.state_dict())
+    unknown = [p for p in names if not any(_under(n, p) for n in entries)]
+    if unknown:
+        raise ValueError(
+            f"{setting}: {unknown} match no entry of the policy's state_dict; it has {entries}"
+        )
+
+
 def _copy_state(state: dict[str, Any] | None) -> dict[str, Any] | None:
     return None if state is None else _clone(state)
 
@@ -80,27 +91,25 @@ class PolicyLibrary:
     def __len__(self) -> int:
         return len(self.policies)
 
-    def is_shared(self, name: str) -> bool:
-        """Whether the ``state_dict`` entry ``name`` belongs to the shared part."""
-        return any(_under(name, p) for p in self.shared)
+    def is_shared(self, name: str, keep: Sequence[str] = ()) -> bool:
+        """Whether the ``state_dict`` entry ``name`` belongs to the shared part (or to ``keep``,
+        entries kept live for one load)."""
+        return any(_under(name, p) for p in (*self.shared, *keep))
 
     def check_shared(self, actor: nn.Module) -> None:
         """Refuses ``shared`` names that match nothing in ``actor``, listing what it has."""
-        names = list(actor.state_dict())
-        unknown = [p for p in self.shared if not any(_under(n, p) for n in names)]
-        if unknown:
-            raise ValueError(
-                f"shared: {unknown} match no entry of the policy's state_dict; it has {names}"
-            )
+        check_entries(self.shared, actor, "shared")
 
-    def policy(self, cluster: int, actor: nn.Module) -> dict[str, torch.Tensor]:
+    def policy(
+        self, cluster: int, actor: nn.Module, keep: Sequence[str] = ()
+    ) -> dict[str, torch.Tensor]:
         """Cluster ``cluster``'s policy as :meth:`load` puts it into ``actor``: its own weights,
-        and the shared ones as the actor holds them now."""
+        and the shared ones (and those in ``keep``) as the actor holds them now."""
         stored = self.policies[cluster]
-        if not self.shared:
+        if not (self.shared or keep):
             return stored
         live = actor.state_dict()
-        return {k: live[k] if self.is_shared(k) else v for k, v in stored.items()}
+        return {k: live[k] if self.is_shared(k, keep) else v for k, v in stored.items()}
 
     @staticmethod
     def share(actor: nn.Module, optimizer: torch.optim.Optimizer) -> OptimizerShare:
@@ -126,10 +135,17 @@ class PolicyLibrary:
         )
         return len(self.policies) - 1
 
-    def load(self, cluster: int, actor: nn.Module, optimizer: torch.optim.Optimizer | None) -> None:
+    def load(
+        self,
+        cluster: int,
+        actor: nn.Module,
+        optimizer: torch.optim.Optimizer | None,
+        keep: Sequence[str] = (),
+    ) -> None:
         """Puts cluster ``cluster``'s policy (and its optimiser share) into the live actor; the
-        shared parameters and their optimiser state stay as they are."""
-        actor.load_state_dict(self.policy(cluster, actor))
+        shared parameters, and those named in ``keep`` for this load, stay as they are, with
+        their optimiser state."""
+        actor.load_state_dict(self.policy(cluster, actor, keep))
         if optimizer is not None:
             params = _parameters_in(actor, optimizer)
             names = [name for name, _ in actor.named_parameters()]
@@ -141,7 +157,7 @@ class PolicyLibrary:
                     f"module {len(params)}"
                 )
             for name, param, state in zip(names, params, states, strict=True):
-                if self.is_shared(name):
+                if self.is_shared(name, keep):
                     continue
                 if state is None:
                     optimizer.state.pop(param, None)

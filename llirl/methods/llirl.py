@@ -28,7 +28,7 @@ from llirl.choices import (
 from llirl.collectors.episodes import EpisodeCollector
 from llirl.errors import ConfigError
 from llirl.methods.base import LifelongMethod, RunContext
-from llirl.methods.library import PolicyLibrary
+from llirl.methods.library import PolicyLibrary, check_entries
 from llirl.methods.llirl_hooks import (
     ClusterInferenceHook,
     NewPolicyInit,
@@ -96,6 +96,9 @@ class LLIRL(LifelongMethod):
             paper) keeps whole policies apart; ``["log_std"]`` shares the exploration noise;
             ``["trunk", "log_std"]`` a trunk under per-cluster output layers (``"trunk"``: the
             actor's ``trunk()`` list, every layer of the mean network but the last).
+        graft: with ``start="compare"``, entries (as ``shared``) of a third start candidate:
+            the cluster's policy with them taken from the policy trained last (``["trunk",
+            "log_std"]``: the cluster's output layer on the last trunk); ``[]``: none.
         **mixture_settings: the chosen mixture's own settings (``zeta``, ``likelihood``,
             ``normalise``, ...; ``model_hidden`` is the MLPs' ``hidden``), passed to it as they
             are; those of the other mixture kind are ignored, unknown ones refused.
@@ -115,6 +118,7 @@ class LLIRL(LifelongMethod):
         start: StartMode = "compare",
         keep_optimizer_state: bool = True,
         shared: Sequence[str] = (),
+        graft: Sequence[str] = (),
         **mixture_settings: Any,
     ) -> None:
         super().__init__()
@@ -140,6 +144,13 @@ class LLIRL(LifelongMethod):
         if isinstance(shared, str):
             raise TypeError(f"shared must be a list of names, got the string {shared!r}")
         self.shared = [str(name) for name in shared]
+        if isinstance(graft, str):
+            raise TypeError(f"graft must be a list of names, got the string {graft!r}")
+        self.graft = [str(name) for name in graft]
+        if self.graft and start != "compare":
+            raise ValueError(
+                "graft is a candidate of the start comparison: it needs start='compare'"
+            )
         self.records: list[dict[str, Any]] = []
 
     def setup(self, run: RunContext) -> None:
@@ -163,12 +174,9 @@ class LLIRL(LifelongMethod):
             *dims, generator=models, device=env.device, **self.mixture_settings
         )
         self.library = PolicyLibrary(
-            keep_optimizer_state=self.keep_optimizer_state, shared=self._shared_names(run.actor)
+            keep_optimizer_state=self.keep_optimizer_state,
+            shared=_entries("shared", self.shared, run.actor),
         )
-        try:
-            self.library.check_shared(run.actor)
-        except ValueError as exc:  # named as the setting is typed
-            raise ConfigError("method.shared", str(exc).removeprefix("shared: ")) from exc
         uniform = UniformPolicy(
             env.action_low, env.action_high, env.act_dim, generator=run.generators["explore"]
         )
@@ -191,30 +199,13 @@ class LLIRL(LifelongMethod):
             else PolicyComparison(
                 run.env, run.actor, generator=make_generator(seed, "compare", env.device)
             ),
+            graft=_entries("graft", self.graft, run.actor),
             optimizer=run.optimizer,
             state=run.state,
             generator=make_generator(seed, "library", env.device),
             on_result=self._record,
         )
         self.write_back = PolicyWriteBackHook(self.library, run.actor, run.optimizer)
-
-    def _shared_names(self, actor: torch.nn.Module) -> list[str]:
-        """``shared`` with the alias ``"trunk"`` replaced by the actor's own list (``trunk()``:
-        every layer but the output layer, for :class:`~llirl.policies.GaussianMLPActor`)."""
-        names: list[str] = []
-        for name in self.shared:
-            if name != "trunk":
-                names.append(name)
-                continue
-            trunk = getattr(actor, "trunk", None)
-            if not callable(trunk):
-                raise ConfigError(
-                    "method.shared",
-                    f"'trunk' needs an actor with a trunk() method, {type(actor).__name__} has "
-                    f"none; name its entries instead: {list(actor.state_dict())}",
-                )
-            names.extend(trunk())
-        return names
 
     def hooks(self) -> list[TrainerHookBase]:
         return [self.inference, self.write_back]
@@ -276,3 +267,24 @@ class LLIRL(LifelongMethod):
         # L after the last finished period: clusters opened by an unfinished one do not count.
         num_clusters = self.records[done - 1]["num_clusters"] if done else 0
         return {"num_clusters": num_clusters, "assignments": assignments}
+
+
+def _entries(setting: str, names: list[str], actor: torch.nn.Module) -> list[str]:
+    """The actor entries ``method.<setting>`` names, the alias ``"trunk"`` replaced by the
+    actor's own list (``trunk()``: every layer but the output layer, for
+    :class:`~llirl.policies.GaussianMLPActor`); names that match nothing are refused."""
+    entries: list[str] = []
+    for name in names:
+        trunk = getattr(actor, "trunk", None)
+        if name == "trunk" and not callable(trunk):
+            raise ConfigError(
+                f"method.{setting}",
+                f"'trunk' needs an actor with a trunk() method, {type(actor).__name__} has "
+                f"none; name its entries instead: {list(actor.state_dict())}",
+            )
+        entries.extend(trunk() if name == "trunk" and callable(trunk) else [name])
+    try:
+        check_entries(entries, actor, setting)
+    except ValueError as exc:  # named as the setting is typed
+        raise ConfigError(f"method.{setting}", str(exc).removeprefix(f"{setting}: ")) from exc
+    return entries

@@ -13,7 +13,7 @@ from __future__ import annotations
 import copy
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import torch
@@ -129,6 +129,10 @@ class ClusterInferenceHook(TrainerHookBase):
             the trained policy at the period's end. A library should not cost more than it
             gives: the policy CA would continue with stays a candidate. Its episodes count in
             ``env_steps``. ``None``: always the cluster's policy (the paper).
+        graft: ``state_dict`` entries (names or module prefixes) of a third candidate of the
+            comparison: the cluster's policy with these entries from the policy trained last
+            (with ``["mean_net.0", "mean_net.2", "log_std"]``, the cluster's output layer on the
+            trunk trained last). Defaults to none.
         action_bounds: ``(low, high)`` the environment clips actions to; the models see the
             clipped actions (see :func:`~llirl.mixture.build_windows`).
         optimizer: the learner's optimiser, whose state follows the policies (see
@@ -152,6 +156,7 @@ class ClusterInferenceHook(TrainerHookBase):
         new_policy_init: NewPolicyInit = "from_best",
         action_bounds: tuple[float, float] | None = None,
         comparison: PolicyComparison | None = None,
+        graft: Sequence[str] = (),
         optimizer: torch.optim.Optimizer | None = None,
         state: LifelongState | None = None,
         generator: torch.Generator | None = None,
@@ -171,6 +176,7 @@ class ClusterInferenceHook(TrainerHookBase):
         self.new_policy_init = new_policy_init
         self.action_bounds = action_bounds
         self.comparison = comparison
+        self.graft = tuple(graft)
         self.optimizer, self.state, self.generator = optimizer, state, generator
         self.on_result = on_result
         self.mask_key = mask_key
@@ -223,26 +229,47 @@ class ClusterInferenceHook(TrainerHookBase):
     def _choose_start(
         self, cluster: int, last: int | None, expanded: bool
     ) -> tuple[str, list[float] | None, int]:
-        """``("cluster" | "last", [return of the cluster's, of the last policy], env steps)``.
+        """``("cluster" | "last" | "graft", [return of the cluster's, of the last policy (, of
+        the graft)], env steps)``.
 
-        A revisited cluster starts from the better of the two. A new cluster's own policy is
-        only a copy of another environment's, so it is taken only when its return is higher by
-        more than one combined standard error; in doubt the last policy goes on, as CA's would.
+        A revisited cluster starts from the best candidate. A new cluster's own policy is only a
+        copy of another environment's, so it (or its graft) is taken only when its return is
+        higher than the last policy's by more than one combined standard error; in doubt the
+        last policy goes on, as CA's would. The graft, with ``graft`` names, is the cluster's
+        policy with those entries taken from the last policy (its own output layer on the
+        trunk trained last).
         """
         if self.comparison is None or last is None:
             return "cluster", None, 0
-        candidate = self.library.policy(cluster, self.actor)
         live = self.actor.state_dict()
-        if all(torch.equal(candidate[k], live[k]) for k in live):
+        candidates = {"cluster": self.library.policy(cluster, self.actor)}
+        if self.graft:
+            candidates["graft"] = self.library.policy(cluster, self.actor, keep=self.graft)
+        candidates = {
+            name: policy
+            for name, policy in candidates.items()
+            if not all(torch.equal(policy[k], live[k]) for k in live)
+        }
+        if not candidates:
             return "cluster", None, 0
-        from_cluster, se_cluster, steps = self.comparison.mean_return(candidate)
-        from_last, se_last, more = self.comparison.mean_return(live)
-        doubt = math.hypot(se_cluster, se_last)
+        scores: dict[str, tuple[float, float]] = {}
+        steps = 0
+        for name in ("cluster", "last", "graft"):  # this order: the comparison's draws
+            policy = live if name == "last" else candidates.get(name)
+            if policy is not None:
+                mean, se, more = self.comparison.mean_return(policy)
+                scores[name], steps = (mean, se), steps + more
+        from_last, se_last = scores.pop("last")
+        best = max(scores, key=lambda name: scores[name][0])
+        mean, se = scores[best]
         if expanded:
-            start = "cluster" if from_cluster > from_last + doubt else "last"
+            start = best if mean > from_last + math.hypot(se, se_last) else "last"
         else:
-            start = "last" if from_last > from_cluster else "cluster"
-        return start, [from_cluster, from_last], steps + more
+            start = best if mean >= from_last else "last"
+        returns = [scores.get("cluster", (from_last, 0.0))[0], from_last]
+        if "graft" in scores:
+            returns.append(scores["graft"][0])
+        return start, returns, steps
 
     def on_period_start(self, period: int) -> None:
         start = time.perf_counter()
@@ -260,6 +287,8 @@ class ClusterInferenceHook(TrainerHookBase):
         steps += compare_steps
         if begin == "cluster":
             self.library.load(result.cluster, self.actor, self.optimizer)
+        elif begin == "graft":
+            self.library.load(result.cluster, self.actor, self.optimizer, keep=self.graft)
         else:  # continue the live policy and its optimiser state; the cluster gets it back
             self.library.active = result.cluster
         self.assignments.append(result.cluster)

@@ -19,7 +19,13 @@ METHODS: dict[str, str] = {
     "maml": "llirl.methods.maml.MAML",
 }
 #: Configs of LLIRL with other settings, each documented in docs/methods/llirl.md.
-LLIRL_VARIANTS: tuple[str, ...] = ("llirl_hard", "llirl_holdout", "llirl_literal", "llirl_mean")
+LLIRL_VARIANTS: tuple[str, ...] = (
+    "llirl_hard",
+    "llirl_holdout",
+    "llirl_literal",
+    "llirl_mean",
+    "llirl_trunk",
+)
 
 
 def method_class(name: str) -> type:
