@@ -292,7 +292,8 @@ def test_shared_names_that_match_nothing_are_refused_by_setting(tmp_path):
 
 def test_the_graft_is_a_third_start_candidate(tmp_path):
     """With ``graft``, each comparison runs a third batch (the cluster's output layer on the
-    trunk trained last), and revisits start from the best of the three."""
+    trunk trained last); the cluster's own policy, which would set the trunk back, has to beat
+    both policies that carry the last trunk on."""
     sites = torch.tensor([[0.4, 0.4], [-0.4, -0.4]])
     tasks, _ = _recurring(sites, 4, seed=0)
     path = tmp_path / "tasks.npy"
@@ -302,6 +303,23 @@ def test_the_graft_is_a_third_start_candidate(tmp_path):
     compared = [rec for rec in r.method.records if rec["start_returns"] is not None]
     assert compared and all(len(rec["start_returns"]) == 3 for rec in compared)
     for rec in compared:
-        returns = dict(zip(("cluster", "last", "graft"), rec["start_returns"], strict=True))
-        if not rec["expanded"]:
-            assert returns[rec["start"]] == max(returns.values())
+        own, last, graft = rec["start_returns"]
+        if rec["start"] == "cluster":
+            assert own > max(last, graft)
+        elif rec["start"] == "graft" and not rec["expanded"]:
+            assert graft > last
+
+
+def test_the_start_rule_with_a_graft():
+    from llirl.methods.llirl_hooks import _start_with_graft
+
+    def scores(own, last, graft, se=1.0):
+        return {"cluster": (own, se), "last": (last, se), "graft": (graft, se)}
+
+    # revisits: the better of last and graft, unless the own policy beats it by sqrt(2) s.e.
+    assert _start_with_graft(scores(-9.0, -12.0, -11.0), expanded=False) == "cluster"
+    assert _start_with_graft(scores(-9.0, -12.0, -11.0, se=2.0), expanded=False) == "graft"
+    assert _start_with_graft(scores(-20.0, -12.0, -13.0), expanded=False) == "last"
+    # new clusters: the graft too must beat the last policy by one combined s.e.
+    assert _start_with_graft(scores(-20.0, -12.0, -11.0), expanded=True) == "last"
+    assert _start_with_graft(scores(-20.0, -12.0, -10.0), expanded=True) == "graft"

@@ -60,6 +60,24 @@ def exploration_windows(
     return torch.cat(xs), torch.cat(ys), torch.cat(eps), steps
 
 
+def _beats(a: tuple[float, float], b: tuple[float, float]) -> bool:
+    """Whether return ``a = (mean, se)`` is above ``b`` by more than one combined s.e."""
+    return a[0] > b[0] + math.hypot(a[1], b[1])
+
+
+def _start_with_graft(scores: dict[str, tuple[float, float]], expanded: bool) -> str:
+    """The start among the last policy, the graft and (when it differs from the live policy)
+    the cluster's own, from their ``(mean return, s.e.)`` (see
+    :meth:`ClusterInferenceHook._choose_start`)."""
+    last, graft = scores["last"], scores["graft"]
+    if expanded:
+        keep = "graft" if _beats(graft, last) else "last"
+    else:
+        keep = "graft" if graft[0] > last[0] else "last"
+    own = scores.get("cluster")
+    return "cluster" if own is not None and _beats(own, scores[keep]) else keep
+
+
 class PolicyComparison:
     """Measures how well a policy starts on the new environment: the mean return of one batch
     of ``m`` episodes, run on a scratch copy of the actor, its noise from its own generator.
@@ -232,12 +250,18 @@ class ClusterInferenceHook(TrainerHookBase):
         """``("cluster" | "last" | "graft", [return of the cluster's, of the last policy (, of
         the graft)], env steps)``.
 
-        A revisited cluster starts from the best candidate. A new cluster's own policy is only a
-        copy of another environment's, so it (or its graft) is taken only when its return is
-        higher than the last policy's by more than one combined standard error; in doubt the
-        last policy goes on, as CA's would. The graft, with ``graft`` names, is the cluster's
-        policy with those entries taken from the last policy (its own output layer on the
-        trunk trained last).
+        Without a graft: a revisited cluster starts from the better of its policy and the last
+        one; a new cluster's own policy is only a copy of another environment's, so it is taken
+        only when its return is higher by more than one combined standard error; in doubt the
+        last policy goes on, as CA's would.
+
+        With a graft (the cluster's policy with the ``graft`` entries from the last policy: its
+        own output layer on the trunk trained last), the last policy and the graft both carry
+        on the trunk that has learned in every period, and one batch's return does not show
+        what that trunk is worth to the rest of the period: the cluster's own policy, which
+        would set the trunk back to the one it was trained with, is taken only when it beats
+        the better of the two by more than one combined standard error (and, on a new cluster,
+        the graft only when it beats the last policy by as much).
         """
         if self.comparison is None or last is None:
             return "cluster", None, 0
@@ -259,16 +283,17 @@ class ClusterInferenceHook(TrainerHookBase):
             if policy is not None:
                 mean, se, more = self.comparison.mean_return(policy)
                 scores[name], steps = (mean, se), steps + more
-        from_last, se_last = scores.pop("last")
-        best = max(scores, key=lambda name: scores[name][0])
-        mean, se = scores[best]
-        if expanded:
-            start = best if mean > from_last + math.hypot(se, se_last) else "last"
-        else:
-            start = best if mean >= from_last else "last"
-        returns = [scores.get("cluster", (from_last, 0.0))[0], from_last]
+        returns = [scores.get("cluster", scores["last"])[0], scores["last"][0]]
         if "graft" in scores:
             returns.append(scores["graft"][0])
+            return _start_with_graft(scores, expanded), returns, steps
+        (from_cluster, se_cluster), (from_last, se_last) = scores["cluster"], scores["last"]
+        if expanded:
+            start = (
+                "cluster" if from_cluster > from_last + math.hypot(se_cluster, se_last) else "last"
+            )
+        else:
+            start = "cluster" if from_cluster >= from_last else "last"
         return start, returns, steps
 
     def on_period_start(self, period: int) -> None:
