@@ -210,10 +210,6 @@ def _validate_method(cfg: DictConfig) -> None:
             raise ConfigError(f"method.{key}", f"must be a list of parameter names, got {names!r}")
         if not all(isinstance(n, str) and n for n in names):
             raise ConfigError(f"method.{key}", f"must be a list of parameter names, got {names!r}")
-    if "graft" in method and _get(cfg, "method.graft") and _get(cfg, "method.start") != "compare":
-        raise ConfigError(
-            "method.graft", "is a candidate of the start comparison: needs method.start=compare"
-        )
 
 
 def resolve_num_periods(cfg: DictConfig, file_rows: int | None) -> int:

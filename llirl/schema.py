@@ -137,7 +137,7 @@ class LLIRLSchema:
     start: str = "compare"
     keep_optimizer_state: bool = True
     shared: list[str] = field(default_factory=list)
-    graft: list[str] = field(default_factory=list)
+    graft: list[str] = field(default_factory=lambda: ["trunk", "log_std"])
 
 
 @dataclass

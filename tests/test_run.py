@@ -123,7 +123,6 @@ BAD = [
     ("method=llirl,method.min_sigma=0", "method.min_sigma"),
     ("method=llirl,method.shared=[head]", "method.shared"),
     ("method=llirl,method.graft=[mean_net.9]", "method.graft"),
-    ("method=llirl,method.graft=[trunk],method.start=cluster", "method.graft"),
     ("env=locomotion/hopper_vel,learner.epochs=0", "learner.epochs"),
     ("env=locomotion/hopper_vel,learner.loss.clip_epsilon=1.5", "learner.loss.clip_epsilon"),
     ("env=locomotion/hopper_vel,learner.loss.entropy_coeff=-1", "learner.loss.entropy_coeff"),

@@ -40,5 +40,5 @@ start: compare                # cluster: start each period from the cluster's po
 keep_optimizer_state: true    # keep the learner's optimiser state per cluster
 shared: []                    # actor entries every cluster shares (names or module prefixes): [] keeps whole
                               # policies apart (the paper); e.g. [log_std] or [mean_net.0, mean_net.2, log_std]
-graft: []                     # start: compare: entries a third candidate takes from the last-trained policy (the
-                              # cluster's output layer on the last trunk: [trunk, log_std]); []: no third candidate
+graft: [trunk, log_std]       # start: compare: entries a third candidate takes from the last-trained policy (here
+                              # the cluster's output layer on the last trunk); []: two candidates only

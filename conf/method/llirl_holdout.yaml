@@ -14,3 +14,4 @@ candidate_fit_epochs: 1
 holdout: 0.5
 explore: uniform
 start: cluster
+graft: []

@@ -14,3 +14,4 @@ candidate_fit_epochs: 0
 holdout: 0.0
 explore: uniform
 start: cluster
+graft: []

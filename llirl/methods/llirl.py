@@ -97,8 +97,10 @@ class LLIRL(LifelongMethod):
             ``["trunk", "log_std"]`` a trunk under per-cluster output layers (``"trunk"``: the
             actor's ``trunk()`` list, every layer of the mean network but the last).
         graft: with ``start="compare"``, entries (as ``shared``) of a third start candidate:
-            the cluster's policy with them taken from the policy trained last (``["trunk",
-            "log_std"]``: the cluster's output layer on the last trunk); ``[]``: none.
+            the cluster's policy with them taken from the policy trained last; the default
+            ``("trunk", "log_std")`` is the cluster's output layer on the last trunk; ``[]``
+            leaves two candidates (the cluster's policy and the last one). Unused with
+            ``start="cluster"``.
         **mixture_settings: the chosen mixture's own settings (``zeta``, ``likelihood``,
             ``normalise``, ...; ``model_hidden`` is the MLPs' ``hidden``), passed to it as they
             are; those of the other mixture kind are ignored, unknown ones refused.
@@ -118,7 +120,7 @@ class LLIRL(LifelongMethod):
         start: StartMode = "compare",
         keep_optimizer_state: bool = True,
         shared: Sequence[str] = (),
-        graft: Sequence[str] = (),
+        graft: Sequence[str] = ("trunk", "log_std"),
         **mixture_settings: Any,
     ) -> None:
         super().__init__()
@@ -147,10 +149,6 @@ class LLIRL(LifelongMethod):
         if isinstance(graft, str):
             raise TypeError(f"graft must be a list of names, got the string {graft!r}")
         self.graft = [str(name) for name in graft]
-        if self.graft and start != "compare":
-            raise ValueError(
-                "graft is a candidate of the start comparison: it needs start='compare'"
-            )
         self.records: list[dict[str, Any]] = []
 
     def setup(self, run: RunContext) -> None:

@@ -20,7 +20,6 @@ METHODS: dict[str, str] = {
 }
 #: Configs of LLIRL with other settings, each documented in docs/methods/llirl.md.
 LLIRL_VARIANTS: tuple[str, ...] = (
-    "llirl_graft",
     "llirl_hard",
     "llirl_holdout",
     "llirl_literal",
