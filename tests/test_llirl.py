@@ -228,8 +228,10 @@ def test_exploration_policies_leave_the_learners_random_stream_alone():
 
 def test_policy_exploration_and_the_start_comparison_count_their_steps(tmp_path):
     _, ca = run(tmp_path / "ca", "method=ca", "seed=2", "schedule.num_periods=3")
+    # without the graft, a fresh policy never beats the last one: training runs as CA's does
     r, s = run(tmp_path / "ll", "method=llirl", "method.explore=mixed", "method.zeta=inf",
-               "method.new_policy_init=random", "seed=2", "schedule.num_periods=3")  # fmt: skip
+               "method.new_policy_init=random", "method.graft=[]", "seed=2",
+               "schedule.num_periods=3")  # fmt: skip
     records = r.method.records
     assert records[0]["start"] == "cluster"  # nothing to compare with yet
     compared = [rec for rec in records if rec["start_returns"] is not None]
@@ -291,15 +293,15 @@ def test_shared_names_that_match_nothing_are_refused_by_setting(tmp_path):
 
 
 def test_the_graft_is_a_third_start_candidate(tmp_path):
-    """With ``graft``, each comparison runs a third batch (the cluster's output layer on the
-    trunk trained last); the cluster's own policy, which would set the trunk back, has to beat
-    both policies that carry the last trunk on."""
+    """With the default ``graft``, each comparison runs a third batch (the cluster's output
+    layer on the trunk trained last); the cluster's own policy, which would set the trunk back,
+    has to beat both policies that carry the last trunk on."""
     sites = torch.tensor([[0.4, 0.4], [-0.4, -0.4]])
     tasks, _ = _recurring(sites, 4, seed=0)
     path = tmp_path / "tasks.npy"
     np.save(path, tasks.numpy())
-    r, _ = run(tmp_path / "g", "method=llirl", "method.graft=[trunk,log_std]",
-               f"schedule.tasks_file={path}", "schedule.num_periods=4", "seed=1")  # fmt: skip
+    r, _ = run(tmp_path / "g", "method=llirl", f"schedule.tasks_file={path}",
+               "schedule.num_periods=4", "seed=1")  # fmt: skip
     compared = [rec for rec in r.method.records if rec["start_returns"] is not None]
     assert compared and all(len(rec["start_returns"]) == 3 for rec in compared)
     for rec in compared:
