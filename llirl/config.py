@@ -205,10 +205,10 @@ def _validate_method(cfg: DictConfig) -> None:
                 "method.model_hidden", f"must be a list of integers >= 1, got {hidden!r}"
             )
     for key in ("shared", "graft"):
-        names = _get(cfg, f"method.{key}") if key in method else []
-        if not OmegaConf.is_list(names) and names != []:
-            raise ConfigError(f"method.{key}", f"must be a list of parameter names, got {names!r}")
-        if not all(isinstance(n, str) and n for n in names):
+        if key not in method:
+            continue
+        names = _get(cfg, f"method.{key}")
+        if not OmegaConf.is_list(names) or not all(isinstance(n, str) and n for n in names):
             raise ConfigError(f"method.{key}", f"must be a list of parameter names, got {names!r}")
 
 

@@ -38,6 +38,14 @@ def _under(name: str, prefix: str) -> bool:
     return name == prefix or name.startswith(prefix + ".")
 
 
+def as_names(value: Sequence[str], setting: str) -> list[str]:
+    """``value`` as a list of entry names; a lone string (which would iterate as characters) is
+    refused naming ``setting``."""
+    if isinstance(value, str):
+        raise TypeError(f"{setting} must be a list of names, got the string {value!r}")
+    return [str(name) for name in value]
+
+
 def check_entries(names: Sequence[str], module: nn.Module, setting: str) -> None:
     """Refuses ``names`` (entries or module prefixes) that match nothing in ``module``'s
     ``state_dict``, naming ``setting`` and listing the entries it has."""
@@ -81,9 +89,7 @@ class PolicyLibrary:
 
     def __init__(self, *, keep_optimizer_state: bool = True, shared: Sequence[str] = ()) -> None:
         self.keep_optimizer_state = bool(keep_optimizer_state)
-        if isinstance(shared, str):
-            raise TypeError(f"shared must be a list of names, got the string {shared!r}")
-        self.shared = tuple(str(name) for name in shared)
+        self.shared = tuple(as_names(shared, "shared"))
         self.policies: list[dict[str, torch.Tensor]] = []
         self.optimizer_states: list[OptimizerShare | None] = []
         self.active: int | None = None

@@ -28,7 +28,7 @@ from llirl.choices import (
 from llirl.collectors.episodes import EpisodeCollector
 from llirl.errors import ConfigError
 from llirl.methods.base import LifelongMethod, RunContext
-from llirl.methods.library import PolicyLibrary, check_entries
+from llirl.methods.library import PolicyLibrary, as_names, check_entries
 from llirl.methods.llirl_hooks import (
     ClusterInferenceHook,
     NewPolicyInit,
@@ -143,12 +143,7 @@ class LLIRL(LifelongMethod):
         self.new_policy_init = new_policy_init
         self.start = start
         self.keep_optimizer_state = bool(keep_optimizer_state)
-        if isinstance(shared, str):
-            raise TypeError(f"shared must be a list of names, got the string {shared!r}")
-        self.shared = [str(name) for name in shared]
-        if isinstance(graft, str):
-            raise TypeError(f"graft must be a list of names, got the string {graft!r}")
-        self.graft = [str(name) for name in graft]
+        self.shared, self.graft = as_names(shared, "shared"), as_names(graft, "graft")
         self.records: list[dict[str, Any]] = []
 
     def setup(self, run: RunContext) -> None:

@@ -283,18 +283,14 @@ class ClusterInferenceHook(TrainerHookBase):
             if policy is not None:
                 mean, se, more = self.comparison.mean_return(policy)
                 scores[name], steps = (mean, se), steps + more
+        # a candidate equal to the live policy was not run: its return is the last policy's
         returns = [scores.get("cluster", scores["last"])[0], scores["last"][0]]
         if "graft" in scores:
             returns.append(scores["graft"][0])
             return _start_with_graft(scores, expanded), returns, steps
-        (from_cluster, se_cluster), (from_last, se_last) = scores["cluster"], scores["last"]
-        if expanded:
-            start = (
-                "cluster" if from_cluster > from_last + math.hypot(se_cluster, se_last) else "last"
-            )
-        else:
-            start = "cluster" if from_cluster >= from_last else "last"
-        return start, returns, steps
+        own, last_policy = scores["cluster"], scores["last"]
+        wins = _beats(own, last_policy) if expanded else own[0] >= last_policy[0]
+        return ("cluster" if wins else "last"), returns, steps
 
     def on_period_start(self, period: int) -> None:
         start = time.perf_counter()
