@@ -7,10 +7,19 @@ stack. The contract is documented in docs/configuration.md ("The run directory")
 
 from __future__ import annotations
 
+import json
+import logging
 import os
+import re
+import socket
+import stat
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Literal, TypedDict
+
+log = logging.getLogger(__name__)
 
 #: The run's summary, rewritten atomically after every period.
 SUMMARY_FILE = "summary.json"
@@ -19,8 +28,12 @@ SUMMARY_FILE = "summary.json"
 RETURNS_FILE = "returns.npy"
 #: The composed configuration of the run.
 CONFIG_FILE = "config.yaml"
-#: What a resumed run continues from (the state after the last finished period).
+#: What a resumed run continues from (the state after the last finished period). The ones
+#: before it are kept beside it as ``checkpoint.1.pt``, ``checkpoint.2.pt``, ...
+#: (:func:`checkpoint_name`; ``checkpoint.keep`` of them in all).
 CHECKPOINT_FILE = "checkpoint.pt"
+#: Held (``flock``) by the one process that writes the run directory; holds its pid and host.
+LOCK_FILE = "run.lock"
 #: LLIRL: one JSON record per period (the inference's prior, likelihoods, posterior, cluster).
 CLUSTERS_FILE = "clusters.jsonl"
 #: ``[T, task_dim]``: the task of each period.
@@ -88,19 +101,197 @@ REQUIRED_KEYS: tuple[str, ...] = (
 RETURN_KEYS: tuple[str, ...] = ("mean_return", "se_return", "jumpstart_return", "final_return")
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Writes ``data`` to ``path`` so that readers see the old file or the new one, never a part."""
+def checkpoint_name(age: int) -> str:
+    """The name of a run's checkpoint: ``checkpoint.pt`` for ``age`` 0 (the newest), then
+    ``checkpoint.1.pt``, ``checkpoint.2.pt``, ... each older than the one before."""
+    if age == 0:
+        return CHECKPOINT_FILE
+    stem, _, suffix = CHECKPOINT_FILE.rpartition(".")
+    return f"{stem}.{age}.{suffix}"
+
+
+def checkpoint_age(name: str) -> int | None:
+    """The ``age`` of :func:`checkpoint_name`, or ``None`` for a name that is not a checkpoint's."""
+    if name == CHECKPOINT_FILE:
+        return 0
+    stem, _, suffix = CHECKPOINT_FILE.rpartition(".")
+    found = re.fullmatch(rf"{re.escape(stem)}\.([1-9][0-9]*)\.{re.escape(suffix)}", name)
+    return int(found.group(1)) if found else None
+
+
+def current_umask() -> int:
+    """The process's umask, read without changing it where the system allows (Linux); elsewhere
+    set and restored at once, as the standard library offers no other way."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def file_mode(path: Path) -> int:
+    """The mode an ordinary ``open(path, "w")`` leaves ``path`` with: the mode it has when it
+    exists, else ``0o666`` less the umask (a temporary file alone would be ``0o600``)."""
+    try:
+        return stat.S_IMODE(path.stat().st_mode)
+    except FileNotFoundError:
+        return 0o666 & ~current_umask()
+
+
+def _write_all(fd: int, data: bytes) -> None:
+    """Writes every byte of ``data`` to ``fd`` (``os.write`` may write fewer at a time)."""
+    view = memoryview(data)
+    while view:
+        view = view[os.write(fd, view) :]
+
+
+def write_temp(path: Path, data: bytes) -> Path:
+    """``data`` in a new temporary file beside ``path``, on disk (``fsync``), with the mode
+    ``path`` is to have; on any failure (a full disk) the temporary file is removed again and
+    ``path`` is untouched. :func:`commit` puts it in place."""
     path.parent.mkdir(parents=True, exist_ok=True)
+    mode = file_mode(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
+        try:
+            os.fchmod(fd, mode)
+            _write_all(fd, data)
+            os.fsync(fd)
+        finally:
+            os.close(fd)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    return Path(tmp)
+
+
+def sync_dir(directory: Path) -> None:
+    """Flushes ``directory``'s entries, so that a rename into it survives a power cut too
+    (skipped where directories cannot be opened)."""
+    try:
+        fd = os.open(directory, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def commit(tmp: Path, path: Path) -> None:
+    """Renames the finished temporary file ``tmp`` (:func:`write_temp`) over ``path`` in one
+    step, then flushes the directory."""
+    try:
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    sync_dir(path.parent)
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Writes ``data`` to ``path`` so that readers see the old file or the new one, never a part.
+
+    A temporary file beside it is written and flushed, renamed over ``path``, then the directory
+    is flushed; the file gets the mode an ordinary ``open()`` would give it (the umask's).
+    """
+    commit(write_temp(path, data), path)
+
+
+class RunDirInUse(RuntimeError):
+    """Another process holds the run directory's lock (:func:`hold_run_dir`).
+
+    Args:
+        run_dir: the run directory.
+        holder: what its lock file says of the holder (``pid`` and ``host``), if anything.
+    """
+
+    def __init__(self, run_dir: Path, holder: dict[str, object]) -> None:
+        self.run_dir, self.holder = run_dir, holder
+        pid, host = holder.get("pid"), holder.get("host")
+        who = f"process {pid} on {host}" if pid else "another process"
+        stop = f" (kill {pid} on {host})" if pid else ""
+        super().__init__(
+            f"{run_dir} is in use: {who} is writing it, and a run directory takes one writer at "
+            f"a time. Wait for that run to end, or stop it{stop}, then run the command again"
+        )
+
+    def __reduce__(self) -> tuple[type, tuple[Path, dict[str, object]]]:
+        """Picklable with its arguments: a sweep's worker hands it to the launching process."""
+        return type(self), (self.run_dir, self.holder)
+
+
+#: The run directories this process holds: resolved path -> (lock file descriptor, depth).
+_HELD: dict[Path, tuple[int, int]] = {}
+
+
+def _read_holder(fd: int) -> dict[str, object]:
+    try:
+        holder = json.loads(os.pread(fd, 4096, 0).decode() or "{}")
+    except (OSError, ValueError):
+        return {}
+    return holder if isinstance(holder, dict) else {}
+
+
+def _lock(run_dir: Path) -> int:
+    """Takes ``run_dir``'s lock without waiting; returns the lock file's descriptor."""
+    import fcntl
+
+    run_dir.mkdir(parents=True, exist_ok=True)
+    fd = os.open(run_dir / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        holder = _read_holder(fd)
+        os.close(fd)
+        raise RunDirInUse(run_dir, holder) from None
+    except OSError as exc:  # a filesystem without locks: go on, unguarded, and say so
+        log.warning("%s cannot be locked (%s); one writer at a time is not enforced", run_dir, exc)
+    os.ftruncate(fd, 0)
+    _write_all(fd, (json.dumps({"pid": os.getpid(), "host": socket.gethostname()}) + "\n").encode())
+    return fd
+
+
+@contextmanager
+def hold_run_dir(run_dir: Path) -> Iterator[None]:
+    """Holds ``run_dir``'s lock (``run.lock``) for the duration: one writer per run directory.
+
+    A second process asking for it is refused at once (:class:`RunDirInUse`, naming the
+    holder's pid and host); the same process may ask again while it holds it (the command holds
+    it while it builds the run, the run while it trains). The lock is the kernel's (``flock``),
+    so it ends with the process however that ends, and a killed run's directory is free again.
+    Without ``fcntl`` (Windows) nothing is locked.
+
+    Raises:
+        RunDirInUse: another process holds the lock.
+    """
+    key = Path(run_dir).resolve()
+    if key in _HELD:
+        fd, depth = _HELD[key]
+        _HELD[key] = (fd, depth + 1)
+    else:
+        try:
+            fd = _lock(key)
+        except ImportError:
+            yield
+            return
+        _HELD[key] = (fd, 1)
+    try:
+        yield
+    finally:
+        fd, depth = _HELD[key]
+        if depth > 1:
+            _HELD[key] = (fd, depth - 1)
+        else:
+            del _HELD[key]
+            os.ftruncate(fd, 0)  # no pid of a process that no longer writes here
+            os.close(fd)  # ends the lock
 
 
 __all__ = [
@@ -110,6 +301,7 @@ __all__ = [
     "EVAL_FILE",
     "EVAL_INFO_FILE",
     "LABELS_FILE",
+    "LOCK_FILE",
     "LOGS_DIR",
     "REQUIRED_KEYS",
     "RETURNS_FILE",
@@ -117,7 +309,14 @@ __all__ = [
     "STATUSES",
     "SUMMARY_FILE",
     "TASKS_FILE",
+    "RunDirInUse",
     "Status",
     "Summary",
     "atomic_write_bytes",
+    "checkpoint_age",
+    "checkpoint_name",
+    "commit",
+    "file_mode",
+    "hold_run_dir",
+    "write_temp",
 ]
