@@ -27,6 +27,10 @@ policy:
   hidden: [200, 200]          # hidden layer sizes of the Gaussian MLP actor
   init_std: 1.0               # initial action standard deviation
 
+checkpoint:
+  keep: 2                     # checkpoints kept: checkpoint.pt (the newest) and the keep - 1 before it
+                              # (checkpoint.1.pt, ...); a damaged newest one falls back to them; >= 1
+
 progress: true                # show a progress bar over periods and iterations
 resume: false                 # continue the run in hydra.run.dir after its last finished period
 

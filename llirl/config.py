@@ -104,6 +104,8 @@ def validate_run_config(cfg: DictConfig) -> None:
     check_range(cfg, "eval.probe", lambda v: v >= 0, ">= 0", integer=True, optional=True)
     check_range(cfg, "eval.episodes", lambda v: v >= 1, ">= 1 (or null)", integer=True,
                 optional=True)  # fmt: skip
+    check_range(cfg, "checkpoint.keep", lambda v: v >= 1, ">= 1 (the newest checkpoint and the "
+                "keep - 1 before it)", integer=True, optional=True)  # fmt: skip
 
 
 def _validate_schedule(cfg: DictConfig) -> None:
@@ -263,8 +265,9 @@ def check_group_choices(overrides: list[str], conf_dir: str | Path) -> None:
                 raise ConfigError(key, f"unknown option {option!r}; valid: {', '.join(valid)}")
 
 
-#: Keys that may differ between a run and its resumption.
-RESUME_FREE_KEYS = ("resume", "progress")
+#: Keys that may differ between a run and its resumption: none changes what the run computes
+#: (``checkpoint``: how many checkpoints are kept; runs saved before it existed lack it).
+RESUME_FREE_KEYS = ("resume", "progress", "checkpoint")
 
 
 def differing_keys(saved: DictConfig, current: DictConfig) -> list[str]:

@@ -41,6 +41,11 @@ class TrainSchema:
 
 
 @dataclass
+class CheckpointSchema:
+    keep: int = 2
+
+
+@dataclass
 class PolicySchema:
     hidden: list[int] = field(default_factory=lambda: [200, 200])
     init_std: float = 1.0
@@ -59,6 +64,7 @@ class RunSchema:
     eval: EvalSchema = field(default_factory=EvalSchema)
     train: TrainSchema = field(default_factory=TrainSchema)
     policy: PolicySchema = field(default_factory=PolicySchema)
+    checkpoint: CheckpointSchema = field(default_factory=CheckpointSchema)
     progress: bool = True
     resume: bool = False
     bench: Optional[dict[str, Any]] = None  # noqa: UP045  (the settings of pipelines.bench)

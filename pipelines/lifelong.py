@@ -9,6 +9,12 @@ continues an interrupted run after its last finished period.
 SIGINT or SIGTERM stops the run after the current iteration: the last finished period's
 checkpoint is kept, ``summary.json`` says ``"interrupted"`` with the command that resumes, and
 the exit status is 130 (SIGINT) or 143 (SIGTERM). A second signal stops at once.
+
+The command holds the run directory's lock (``run.lock``) from before it reads anything there
+until it ends: a second command on the same directory is refused at once (exit status 3, naming
+the pid and host of the first). A bad setting, or ``resume=true`` with no intact checkpoint, exits
+with 2; a checkpoint that cannot be written (a full disk) stops the run with 1. Each says why in
+one line. What a run promises is in docs/reliability.md.
 """
 
 from __future__ import annotations
@@ -19,29 +25,47 @@ import signal
 import sys
 from pathlib import Path
 from types import FrameType
+from typing import NoReturn
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 from tqdm.auto import tqdm
 
 from llirl.config import check_group_choices, differing_keys
-from llirl.errors import ConfigError, RunInterrupted
-from llirl.rundir import CONFIG_FILE, SUMMARY_FILE
+from llirl.errors import CheckpointWriteError, ConfigError, NoIntactCheckpointError, RunInterrupted
+from llirl.rundir import CONFIG_FILE, SUMMARY_FILE, RunDirInUse, atomic_write_bytes, hold_run_dir
 from llirl.trainer import LifelongRun, build_run
+from llirl.trainer.checkpoint import discard_checkpoints
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 
 
 def _resume_command(run_dir: Path) -> str:
-    overrides = [a for a in sys.argv[1:] if not a.startswith(("resume=", "hydra.run.dir="))]
+    """The command that continues this run: its own overrides (in a sweep, this job's), then
+    ``resume=true`` and its directory."""
+    task = HydraConfig.get().overrides.task
+    overrides = [str(a) for a in task if not str(a).startswith(("resume=", "hydra.run.dir="))]
     args = ["python", "-m", "pipelines.lifelong", *overrides, "resume=true",
             f"hydra.run.dir={run_dir}"]  # fmt: skip
     return " ".join(shlex.quote(a) for a in args)
 
 
+def _is_complete(summary_path: Path) -> bool:
+    """Whether ``summary.json`` says ``complete`` (an unreadable one does not)."""
+    try:
+        return json.loads(summary_path.read_text()).get("status") == "complete"
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
 def _prepare(cfg: DictConfig, run_dir: Path) -> LifelongRun | None:
-    """Builds the run, or resumes it; ``None`` when a resumed run is already complete."""
+    """Builds the run, or resumes it; ``None`` when a resumed run is already complete.
+
+    A run started afresh (no ``resume``, or nothing to resume) deletes the checkpoints it finds,
+    so that it can never be resumed, later, from the state of the run it replaces.
+    """
     saved_path = run_dir / CONFIG_FILE
     if cfg.get("resume") and saved_path.is_file():
         saved = OmegaConf.load(saved_path)
@@ -52,29 +76,52 @@ def _prepare(cfg: DictConfig, run_dir: Path) -> LifelongRun | None:
                 "resume",
                 f"the configuration differs from the run's saved one in: {', '.join(diff)}",
             )
-        summary_path = run_dir / SUMMARY_FILE
-        if summary_path.is_file() and json.loads(summary_path.read_text())["status"] == "complete":
+        if _is_complete(run_dir / SUMMARY_FILE):
             print(f"{run_dir} is already complete; nothing to do")
             return None
     run = build_run(cfg, run_dir)
     if cfg.get("resume") and run.resume():
         print(f"resuming {run_dir} after period {run.state.periods_done}", file=sys.stderr)
     else:
-        OmegaConf.save(cfg, saved_path)
+        discard_checkpoints(run_dir)
+        atomic_write_bytes(saved_path, OmegaConf.to_yaml(cfg).encode())
     run.resume_command = _resume_command(run_dir)
     return run
+
+
+def _stop(message: object, status: int, exc: Exception | None = None) -> NoReturn:
+    """Ends the command with one line on stderr and ``status``.
+
+    In a sweep, ``exc`` (a refusal that concerns this job's directory alone: in use, no intact
+    checkpoint, a full disk) is raised instead: Hydra records the job as failed, the sweep's
+    other jobs go on, and the sweep reports the failure when it ends.
+    """
+    print(f"error: {message}", file=sys.stderr)
+    if exc is not None and HydraConfig.get().mode == RunMode.MULTIRUN:
+        raise exc
+    sys.exit(status)
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def main(cfg: DictConfig) -> float | None:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     try:
-        run = _prepare(cfg, run_dir)
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        sys.exit(2)
-    if run is None:
-        return None
+        with hold_run_dir(run_dir):
+            try:
+                run = _prepare(cfg, run_dir)
+            except ConfigError as exc:
+                _stop(exc, 2)
+            except NoIntactCheckpointError as exc:
+                _stop(exc, 2, exc)
+            if run is None:
+                return None
+            return _train(cfg, run, run_dir)
+    except RunDirInUse as exc:
+        _stop(exc, 3, exc)
+
+
+def _train(cfg: DictConfig, run: LifelongRun, run_dir: Path) -> float | None:
+    """Trains ``run`` with a progress bar and the signal handlers; prints the result."""
     state = run.state
     bar = tqdm(
         total=state.num_periods * state.iterations,
@@ -108,6 +155,9 @@ def main(cfg: DictConfig) -> float | None:
         bar.close()
         print(f"interrupted; resume with: {run.resume_command}", file=sys.stderr)
         sys.exit(128 + (received[0] if received else signal.SIGINT))
+    except CheckpointWriteError as exc:
+        bar.close()
+        _stop(f"{exc}\nresume with: {run.resume_command}", 1, exc)
     finally:
         bar.close()
         for s, handler in previous.items():

@@ -84,9 +84,9 @@ def test_every_iteration_of_a_period_is_on_disk_when_its_checkpoint_is_written(
     seen: list[int] = []
     save = lifelong.save_checkpoint
 
-    def recording_save(run_dir, state):
+    def recording_save(run_dir, state, **kwargs):
         seen.append(len(csv_steps(run_dir, names.TRAIN_RETURN)))
-        save(run_dir, state)
+        save(run_dir, state, **kwargs)
 
     monkeypatch.setattr(lifelong, "save_checkpoint", recording_save)
     build_run(compose_config(*RUN, "logger=csv"), tmp_path).train()

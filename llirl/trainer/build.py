@@ -37,6 +37,7 @@ from llirl.periods.metrics import log_run_config
 from llirl.periods.state import LifelongState
 from llirl.policies.gaussian import GaussianMLPActor
 from llirl.seeding import make_generator, seed_everything
+from llirl.trainer.checkpoint import DEFAULT_KEEP
 from llirl.trainer.lifelong import LifelongRun, RunFactories, RunPersister
 from llirl.transforms.task_schedule import TaskSchedule
 
@@ -270,6 +271,7 @@ def build_run(cfg: DictConfig, run_dir: str | Path) -> LifelongRun:
         optimizer=optimizer, collector=collector, trainer=trainer, state=state, method=method,
         logger=logger, generators=generators, env_name=str(cfg.env.name), info=info,
         recorder=IterationRecorder(state, logger), factories=factories, labels=labels,
+        checkpoint_keep=int(OmegaConf.select(cfg, "checkpoint.keep", default=DEFAULT_KEEP)),
     )  # fmt: skip
     register_period_protocol(run)
     return run

@@ -1,16 +1,25 @@
 """Per-period checkpoints: everything a run needs to continue exactly where a period ended.
 
-A checkpoint is one ``torch.save`` of the run's ``state_dict`` (see
-:meth:`~llirl.trainer.lifelong.LifelongRun.state_dict`), written atomically into the run
-directory after every period. Restoring it and training on gives, bit for bit, the returns an
-uninterrupted run gives: every generator the run draws from, the global RNGs, the policies, the
-optimisers, the method's state (LLIRL: mixture, CRP counts, library) and the schedule are in it.
+A checkpoint is the run's ``state_dict`` (see
+:meth:`~llirl.trainer.lifelong.LifelongRun.state_dict`) as a verified file
+(:mod:`llirl.storage`: a checksum, then a ``torch.save`` payload read with
+``weights_only=True``), written into the run directory after every period. Restoring it and
+training on gives, bit for bit, the returns an uninterrupted run gives: every generator the run
+draws from, the global RNGs, the policies, the optimisers, the method's state (LLIRL: mixture,
+CRP counts, library) and the schedule are in it.
+
+The newest is ``checkpoint.pt``; the ``keep - 1`` before it stay beside it as
+``checkpoint.1.pt``, ``checkpoint.2.pt``, ... (:func:`save_checkpoint`), so that one torn or
+altered file costs the periods after the last intact checkpoint, not the run
+(:func:`find_checkpoint`).
 """
 
 from __future__ import annotations
 
-import io
+import logging
+import os
 import random
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -18,48 +27,187 @@ import numpy as np
 import torch
 from torchrl.record.loggers.tensorboard import TensorboardLogger
 
-from llirl.rundir import CHECKPOINT_FILE, LOGS_DIR, atomic_write_bytes
+from llirl.errors import DamagedFileError, NoIntactCheckpointError
+from llirl.rundir import (
+    LOGS_DIR,
+    atomic_write_bytes,
+    checkpoint_age,
+    checkpoint_name,
+    commit,
+    write_temp,
+)
+from llirl.storage import encode, read_verified
+
+log = logging.getLogger(__name__)
 
 #: Bumped when the layout changes, so that an old checkpoint is refused rather than misread.
-CHECKPOINT_FORMAT = 1
+#: 2: the verified file of :mod:`llirl.storage`, NumPy arrays and RNG states as tensors and lists.
+CHECKPOINT_FORMAT = 2
+#: Checkpoints kept by default (``checkpoint.keep``): the newest and the one before it.
+DEFAULT_KEEP = 2
 
 
 def global_rng_state() -> dict[str, Any]:
-    """The states of Python's, NumPy's and torch's global generators."""
+    """The states of Python's, NumPy's and torch's global generators, as tensors and plain values
+    (no NumPy arrays or tuples: a checkpoint is read with ``weights_only=True``)."""
+    version, internal, gauss_next = random.getstate()
+    numpy = np.random.get_state(legacy=False)
+    assert isinstance(numpy, dict)
     return {
-        "python": random.getstate(),
-        "numpy": np.random.get_state(),
+        "python": {"version": version, "internal": list(internal), "gauss_next": gauss_next},
+        "numpy": {
+            "bit_generator": numpy["bit_generator"],
+            "key": torch.from_numpy(numpy["state"]["key"].astype(np.int64)),
+            "pos": int(numpy["state"]["pos"]),
+            "has_gauss": int(numpy["has_gauss"]),
+            "gauss": float(numpy["gauss"]),
+        },
         "torch": torch.get_rng_state(),
     }
 
 
 def set_global_rng_state(state: dict[str, Any]) -> None:
-    random.setstate(state["python"])
-    np.random.set_state(state["numpy"])
+    """Restores what :func:`global_rng_state` returned."""
+    py, npy = state["python"], state["numpy"]
+    random.setstate((py["version"], tuple(py["internal"]), py["gauss_next"]))
+    np.random.set_state({
+        "bit_generator": npy["bit_generator"],
+        "state": {"key": npy["key"].numpy().astype(np.uint32), "pos": npy["pos"]},
+        "has_gauss": npy["has_gauss"],
+        "gauss": npy["gauss"],
+    })  # fmt: skip
     torch.set_rng_state(state["torch"])
 
 
-def save_checkpoint(run_dir: Path, state: dict[str, Any]) -> Path:
-    """Writes ``state`` to ``run_dir/checkpoint.pt`` atomically; returns the path."""
-    buf = io.BytesIO()
-    torch.save({"format": CHECKPOINT_FORMAT, **state}, buf)
-    path = Path(run_dir) / CHECKPOINT_FILE
-    atomic_write_bytes(path, buf.getvalue())
+def checkpoint_paths(run_dir: Path) -> list[Path]:
+    """The checkpoints of ``run_dir``, newest first (``checkpoint.pt``, ``checkpoint.1.pt``, ...);
+    a number may be missing (a kill between two renames of :func:`save_checkpoint`)."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        return []
+    aged = [(checkpoint_age(p.name), p) for p in run_dir.iterdir() if p.is_file()]
+    return [p for age, p in sorted((a, p) for a, p in aged if a is not None)]
+
+
+def _make_room(run_dir: Path, ring: list[Path], keep: int) -> None:
+    """Moves the ``keep - 1`` newest of ``ring`` to ``checkpoint.1.pt`` ... in order, so that
+    ``checkpoint.pt`` is free for the new one; the older ones are replaced or left to
+    :func:`save_checkpoint` to delete.
+
+    Moves to a lower number go first, then those to a higher number, oldest first: no move lands
+    on a file still to be moved, and at every moment the files present are newest first.
+    """
+    moves = [(path, run_dir / checkpoint_name(i + 1)) for i, path in enumerate(ring[: keep - 1])]
+    age = {p: checkpoint_age(p.name) or 0 for pair in moves for p in pair}
+    for src, dst in [m for m in moves if age[m[0]] > age[m[1]]]:
+        os.replace(src, dst)
+    for src, dst in reversed([m for m in moves if age[m[0]] < age[m[1]]]):
+        os.replace(src, dst)
+
+
+def save_checkpoint(run_dir: Path, state: dict[str, Any], keep: int = DEFAULT_KEEP) -> Path:
+    """Writes ``state`` as ``run_dir/checkpoint.pt``, keeping the ``keep - 1`` before it.
+
+    The new file is written completely (and flushed) before anything is moved: when that fails
+    (a full disk) the checkpoints on disk are as they were. Then the older ones move up one
+    number (:func:`_make_room`), the new one is renamed into place, and the ones beyond ``keep``
+    are deleted. A kill in between leaves every file whole, the newest first.
+
+    Returns:
+        The path of the new checkpoint.
+    """
+    if int(keep) < 1:
+        raise ValueError(f"keep must be >= 1, got {keep}")
+    run_dir = Path(run_dir)
+    path = run_dir / checkpoint_name(0)
+    tmp = write_temp(path, encode({"format": CHECKPOINT_FORMAT, **state}))
+    try:
+        ring = checkpoint_paths(run_dir)
+        _make_room(run_dir, ring, int(keep))
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    commit(tmp, path)
+    for old in ring[int(keep) - 1 :]:
+        if (checkpoint_age(old.name) or 0) > min(len(ring), int(keep) - 1):
+            old.unlink(missing_ok=True)
     return path
 
 
-def load_checkpoint(run_dir: Path) -> dict[str, Any] | None:
-    """The checkpoint of ``run_dir``, or ``None`` when there is none yet."""
-    path = Path(run_dir) / CHECKPOINT_FILE
-    if not path.is_file():
-        return None
-    state = torch.load(path, map_location="cpu", weights_only=False)
-    if state.get("format") != CHECKPOINT_FORMAT:
-        raise ValueError(
-            f"{path} has checkpoint format {state.get('format')}, this version reads "
-            f"{CHECKPOINT_FORMAT}"
+def read_checkpoint(path: Path) -> dict[str, Any]:
+    """One checkpoint file's state, verified.
+
+    Raises:
+        DamagedFileError: torn, altered, planted (``UnsafeFileError``), or of another format.
+    """
+    state = read_verified(path)
+    if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
+        found = state.get("format") if isinstance(state, dict) else type(state).__name__
+        raise DamagedFileError(
+            path, f"checkpoint format {found}, this version reads {CHECKPOINT_FORMAT}"
         )
     return state
+
+
+@dataclass(frozen=True)
+class Restored:
+    """The checkpoint :func:`find_checkpoint` found: its file, its state, and the newer files
+    that could not be read (each with what is wrong with it)."""
+
+    path: Path
+    state: dict[str, Any]
+    skipped: tuple[tuple[Path, str], ...] = ()
+
+
+def find_checkpoint(run_dir: Path) -> Restored | None:
+    """The newest intact checkpoint of ``run_dir``; ``None`` when there is none at all.
+
+    Each damaged newer one is passed over with a warning naming it.
+
+    Raises:
+        NoIntactCheckpointError: there are checkpoints, but none can be read.
+    """
+    skipped: list[tuple[Path, str]] = []
+    for path in checkpoint_paths(run_dir):
+        try:
+            state = read_checkpoint(path)
+        except DamagedFileError as exc:
+            log.warning("checkpoint %s cannot be used: %s", path, exc.reason)
+            skipped.append((path, exc.reason))
+            continue
+        return Restored(path, state, tuple(skipped))
+    if skipped:
+        raise NoIntactCheckpointError(run_dir, skipped)
+    return None
+
+
+def load_checkpoint(run_dir: Path) -> dict[str, Any] | None:
+    """The state of the newest intact checkpoint of ``run_dir``, or ``None`` when there is none
+    yet (see :func:`find_checkpoint`)."""
+    found = find_checkpoint(run_dir)
+    return None if found is None else found.state
+
+
+def set_aside(paths: list[Path]) -> list[Path]:
+    """Renames damaged checkpoints to ``<name>.damaged``, out of the ring (where the next
+    checkpoints would otherwise push the intact ones out) but kept for a look; returns the new
+    paths."""
+    moved = []
+    for path in paths:
+        target = path.with_name(path.name + ".damaged")
+        try:
+            os.replace(path, target)
+        except FileNotFoundError:
+            continue
+        moved.append(target)
+    return moved
+
+
+def discard_checkpoints(run_dir: Path) -> None:
+    """Deletes the checkpoints of ``run_dir``: a run started over (``resume=false``) must not
+    resume, later, from the state of the run it replaced."""
+    for path in checkpoint_paths(run_dir):
+        path.unlink(missing_ok=True)
 
 
 def rewind_logs(logger: Any, run_dir: Path, first_unfinished_step: int) -> None:

@@ -19,6 +19,7 @@ registered once, when the run is built.
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -35,20 +36,24 @@ from torchrl.trainers import Trainer
 from llirl.collectors.episodes import EpisodeCollector
 from llirl.collectors.layout import MASK_KEY, as_episodes
 from llirl.envs.batched import BatchedTaskEnv
-from llirl.errors import NumericalError, RunInterrupted
+from llirl.errors import CheckpointWriteError, NumericalError, RunInterrupted
 from llirl.methods.base import LifelongMethod, RunInfo
 from llirl.periods.hooks import IterationRecorder
 from llirl.periods.state import LifelongState
-from llirl.rundir import Status, Summary
+from llirl.rundir import CHECKPOINT_FILE, Status, Summary, hold_run_dir
 from llirl.trainer.checkpoint import (
+    DEFAULT_KEEP,
+    find_checkpoint,
     global_rng_state,
-    load_checkpoint,
     rewind_logs,
     save_checkpoint,
+    set_aside,
     set_global_rng_state,
 )
 from llirl.trainer.results import return_metrics, write_returns, write_summary, write_tasks
 from llirl.transforms.task_schedule import TaskSchedule
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -100,6 +105,8 @@ class LifelongRun:
     wall_time_s: float = 0.0
     #: The command that resumes this run, written into unfinished summaries.
     resume_command: str | None = None
+    #: Checkpoints kept (``checkpoint.keep``): the newest and the ``keep - 1`` before it.
+    checkpoint_keep: int = DEFAULT_KEEP
     _stop_requested: bool = False
     _started_at: float = field(default=0.0, repr=False)
 
@@ -173,6 +180,16 @@ class LifelongRun:
         write_summary(self.run_dir, summary)
         return summary
 
+    def write_last_files(self, status: Status, error: str | None = None) -> None:
+        """:meth:`write_files` on the way out of a stopped run: when even that fails (the disk
+        that stopped it is full) the error that stopped the run is the one to report, and the
+        summary on disk, never ``complete``, stays as it was."""
+        try:
+            self.write_files(status, error)
+        except OSError as exc:
+            log.error("could not write %s's summary (%s); it keeps its last state", self.run_dir,
+                      exc)  # fmt: skip
+
     # ---------------------------------------------------------------------------- state
     def state_dict(self) -> dict[str, Any]:
         """Everything the run needs to continue after the last finished period: its progress,
@@ -184,7 +201,7 @@ class LifelongRun:
             "progress": {
                 "periods_done": st.periods_done,
                 "env_steps": st.env_steps,
-                "returns": st.returns.copy(),
+                "returns": torch.from_numpy(st.returns.copy()),
                 "wall_time_s": self.wall_time_s,
             },
             "schedule": self.schedule.state_dict(),
@@ -199,7 +216,7 @@ class LifelongRun:
         st.periods_done = int(progress["periods_done"])
         st.period, st.iteration = min(st.periods_done, st.num_periods - 1), 0
         st.env_steps = int(progress["env_steps"])
-        st.returns[...] = progress["returns"]
+        st.returns[...] = progress["returns"].numpy()
         self.wall_time_s = float(progress["wall_time_s"])
         self.schedule.load_state_dict(state["schedule"])
         self.trainer.load_state_dict(state["trainer"])
@@ -208,16 +225,29 @@ class LifelongRun:
         set_global_rng_state(state["global_rng"])
 
     def resume(self) -> bool:
-        """Restores the last checkpoint of ``run_dir``; ``False`` when there is none yet.
+        """Restores the newest intact checkpoint of ``run_dir``; ``False`` when there is none yet.
 
-        The interrupted period is run again from its start, so its log rows are dropped first
-        (CSV files are cut; TensorBoard is told to purge every event from that step on).
+        A newer checkpoint that is torn or altered is passed over, with a warning naming it, and
+        renamed to ``<name>.damaged``; the run goes on from the one before, redoing the periods
+        after it. The first unfinished period is run again from its start, so its log rows (and
+        those of any period redone) are dropped first (CSV files are cut; TensorBoard is told to
+        purge every event from that step on).
+
+        Raises:
+            NoIntactCheckpointError: there are checkpoints, but none can be read.
         """
-        state = load_checkpoint(self.run_dir)
-        if state is None:
-            return False
-        self.load_state_dict(state)
-        rewind_logs(self.logger, self.run_dir, self.state.periods_done * self.state.iterations)
+        with hold_run_dir(self.run_dir):
+            found = find_checkpoint(self.run_dir)
+            if found is None:
+                return False
+            self.load_state_dict(found.state)
+            if found.skipped:
+                moved = set_aside([path for path, _ in found.skipped])
+                log.warning(
+                    "resuming from %s (after period %d) instead; set aside: %s", found.path,
+                    self.state.periods_done, ", ".join(str(p) for p in moved) or "none",
+                )  # fmt: skip
+            rewind_logs(self.logger, self.run_dir, self.state.periods_done * self.state.iterations)
         return True
 
     def request_stop(self) -> None:
@@ -239,7 +269,8 @@ class LifelongRun:
 
         After every period the run files and a checkpoint are written atomically (the
         ``persist`` phase, :class:`RunPersister`), so a run killed at any moment can be resumed
-        (:meth:`resume`) from its last finished period.
+        (:meth:`resume`) from its last finished period. The run directory's lock is held
+        throughout (:func:`~llirl.rundir.hold_run_dir`): one writer at a time.
 
         Args:
             on_iteration: called with each iteration's metrics (a progress bar, say).
@@ -247,8 +278,15 @@ class LifelongRun:
         Raises:
             RunInterrupted: :meth:`request_stop` was called; ``summary.json`` says
                 ``"interrupted"``.
+            RunDirInUse: another process is writing ``run_dir``; nothing was written.
+            CheckpointWriteError: a checkpoint could not be written (a full disk); the ones on
+                disk are unchanged and ``summary.json`` says ``"failed"``.
             Whatever else stops the run; ``summary.json`` then says ``"failed"``.
         """
+        with hold_run_dir(self.run_dir):
+            return self._train(on_iteration)
+
+    def _train(self, on_iteration: Callable[[dict[str, float]], None] | None) -> Summary:
         if self.state.complete:
             return self.write_files("complete")
         self.recorder.on_record = on_iteration
@@ -260,11 +298,11 @@ class LifelongRun:
             self.trainer.train()
         except (KeyboardInterrupt, RunInterrupted):
             self.wall_time_s = self.elapsed()
-            self.write_files("interrupted")
+            self.write_last_files("interrupted")
             raise
         except BaseException as exc:
             self.wall_time_s = self.elapsed()
-            self.write_files("failed", error=f"{type(exc).__name__}: {exc}")
+            self.write_last_files("failed", error=f"{type(exc).__name__}: {exc}")
             raise
         self.wall_time_s = self.elapsed()
         return self.write_files("complete" if self.state.complete else "incomplete")
@@ -286,5 +324,8 @@ class RunPersister:
             if not bool(torch.isfinite(p).all()):
                 raise NumericalError(f"policy parameter {name}", period + 1)
         run.wall_time_s = run.elapsed()
-        save_checkpoint(run.run_dir, run.state_dict())
+        try:
+            save_checkpoint(run.run_dir, run.state_dict(), keep=run.checkpoint_keep)
+        except OSError as exc:  # a full disk, a quota: stop while the last checkpoint is whole
+            raise CheckpointWriteError(run.run_dir / CHECKPOINT_FILE, exc, period) from exc
         run.write_files("running")
