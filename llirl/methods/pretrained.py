@@ -7,14 +7,18 @@ from it and adapts with the same per-period budget as LLIRL ("adaptation at exec
 
 Pre-training draws from its own generators (the ``pretrain`` stream of the run's seed), so the
 evaluation streams (tasks, actions) are the same whether the universal policy was trained now or
-read from the cache. The cache key is a hash of every setting that determines the policy.
+read from the cache. The cache key is a hash of every setting that determines the policy, of the
+package's version and of the source of the code that trains it (:func:`~llirl.codehash.
+code_digest`), so that changed pre-training code is never served an old policy. A cache file is
+a verified file (:mod:`llirl.storage`): a damaged or planted one is pre-trained again and
+replaced, never loaded, and nothing in it runs.
 """
 
 from __future__ import annotations
 
 import hashlib
-import io
 import json
+import logging
 import os
 import time
 from contextlib import contextmanager
@@ -24,14 +28,23 @@ from typing import TYPE_CHECKING, Any
 import torch
 from torchrl.envs import EnvBase
 
+from llirl import __version__
+from llirl.codehash import code_digest, modules_of
+from llirl.errors import DamagedFileError
 from llirl.methods.base import LifelongMethod, RunContext
 from llirl.rundir import atomic_write_bytes
 from llirl.seeding import make_generator
+from llirl.storage import encode, read_verified
 
 if TYPE_CHECKING:
     from collections.abc import Iterator
 
 DEFAULT_CACHE_DIR = Path(os.environ.get("LLIRL_CACHE_DIR", Path.home() / ".cache" / "llirl"))
+#: Code that shapes the universal policy beyond the classes of the run's pieces: how the trainer
+#: and the learner are assembled, and the learners' losses and advantages (built by name).
+PRETRAIN_MODULES = frozenset({"llirl.trainer.build", "llirl.objectives"})
+
+log = logging.getLogger(__name__)
 
 
 class PretrainedRestart(LifelongMethod):
@@ -74,7 +87,17 @@ class PretrainedRestart(LifelongMethod):
         return {"pretrain_iterations": self.pretrain_iterations}
 
     # -------------------------------------------------------------------------- protocol
+    def code_modules(self) -> set[str]:
+        """The modules whose code makes the universal policy: those of the method's, the run's,
+        the actor's, the loss's, the env's and the schedule's classes, and
+        :data:`PRETRAIN_MODULES` (with everything of the package they import)."""
+        run = self.run
+        pieces = (self, run, run.actor, run.loss, run.base_env, run.schedule)
+        return modules_of(*pieces) | PRETRAIN_MODULES
+
     def cache_key(self) -> str:
+        """A hash of what determines the universal policy: the settings, the seed, the versions
+        of torch and of this package, and the digest of the pre-training code."""
         info = self.run.info
         settings = {
             "method": type(self).__name__,
@@ -83,9 +106,15 @@ class PretrainedRestart(LifelongMethod):
             "episodes": info.episodes,
             "seed": info.seed,
             "torch": torch.__version__.split("+")[0],
+            "llirl": __version__,
+            "code": code_digest(self.code_modules()),
         }
         text = json.dumps(settings, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+    def cache_path(self) -> Path:
+        """This run's file in the cache folder."""
+        return self.cache_dir / f"{self.name}-{self.cache_key()}.pt"
 
     @contextmanager
     def pretrain_streams(self, generator: torch.Generator) -> Iterator[None]:
@@ -98,13 +127,29 @@ class PretrainedRestart(LifelongMethod):
         finally:
             run.actor.generator, run.schedule.generator = actor_gen, schedule_gen
 
+    def _read_cache(self, path: Path) -> bool:
+        """Takes the universal policy from ``path``; ``False`` (with a warning when the file is
+        there but damaged or planted) when it has to be pre-trained."""
+        if not path.is_file():
+            return False
+        try:
+            cached = read_verified(path, map_location=self.run.actor.log_std.device)
+            policy, info = cached["policy"], dict(cached["info"])
+            if not all(isinstance(v, torch.Tensor) for v in policy.values()):
+                raise DamagedFileError(path, "its policy holds values other than tensors")
+        except (DamagedFileError, KeyError, TypeError, AttributeError) as exc:
+            reason = exc.reason if isinstance(exc, DamagedFileError) else f"bad layout ({exc})"
+            log.warning("cached universal policy %s is not used: %s; pre-training again, and "
+                        "replacing it", path, reason)  # fmt: skip
+            return False
+        self.universal = policy
+        self.pretrain_info = {**info, "pretrain_cached": True}
+        return True
+
     def _load_or_train(self) -> None:
         run = self.run
-        path = self.cache_dir / f"{self.name}-{self.cache_key()}.pt"
-        if self.pretrain_cache and path.is_file():
-            cached = torch.load(path, map_location=run.actor.log_std.device, weights_only=False)
-            self.universal = cached["policy"]
-            self.pretrain_info = {**cached["info"], "pretrain_cached": True}
+        path = self.cache_path()
+        if self.pretrain_cache and self._read_cache(path):
             return
         generator = make_generator(run.info.seed, "pretrain", run.actor.log_std.device)
         start = time.perf_counter()
@@ -116,9 +161,7 @@ class PretrainedRestart(LifelongMethod):
             "pretrain_wall_time_s": round(time.perf_counter() - start, 3),
         }
         if self.pretrain_cache:
-            buf = io.BytesIO()
-            torch.save({"policy": self.universal, "info": self.pretrain_info}, buf)
-            atomic_write_bytes(path, buf.getvalue())
+            atomic_write_bytes(path, encode({"policy": self.universal, "info": self.pretrain_info}))
         self.pretrain_info["pretrain_cached"] = False
 
     def on_period_start(self, period: int) -> None:
