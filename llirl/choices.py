@@ -14,18 +14,18 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 MixtureKind = Literal["conjugate", "mlp"]
-LikelihoodMode = Literal["episode", "sum", "mean"]
+LikelihoodMode = Literal["ess", "episode", "sum", "mean"]
 CandidateInit = Literal["copy_best", "random"]
 ModelOptimizer = Literal["adam", "sgd"]
-ExploreMode = Literal["uniform", "policy", "mixed"]
+ExploreMode = Literal["uniform", "policy", "mixed", "frozen"]
 StartMode = Literal["cluster", "compare"]
 NewPolicyInit = Literal["from_best", "from_last", "random"]
 
 MIXTURES: tuple[str, ...] = ("conjugate", "mlp")
-LIKELIHOODS: tuple[str, ...] = ("episode", "sum", "mean")
+LIKELIHOODS: tuple[str, ...] = ("ess", "episode", "sum", "mean")
 CANDIDATE_INITS: tuple[str, ...] = ("copy_best", "random")
 MODEL_OPTIMIZERS: tuple[str, ...] = ("adam", "sgd")
-EXPLORE_MODES: tuple[str, ...] = ("uniform", "policy", "mixed")
+EXPLORE_MODES: tuple[str, ...] = ("uniform", "policy", "mixed", "frozen")
 START_MODES: tuple[str, ...] = ("cluster", "compare")
 NEW_POLICY_INITS: tuple[str, ...] = ("from_best", "from_last", "random")
 #: The task sequences of ``schedule.kind`` and the orders of ``schedule.order``.
@@ -67,6 +67,11 @@ RANGES: dict[str, Range] = {
     "num_features": Range(lambda v: v >= 0, ">= 0", integer=True),
     "lengthscale": Range(lambda v: v > 0 and math.isfinite(v), "finite and > 0", nullable=True),
     "prior_precision": Range(lambda v: v > 0 and math.isfinite(v), "finite and > 0", nullable=True),
+    "noise_dof": Range(
+        lambda v: v > 0 and math.isfinite(v),
+        "finite and > 0 (or null for Gaussian noise)",
+        nullable=True,
+    ),
     "temperature": Range(lambda v: v > 0 and math.isfinite(v), "finite and > 0"),
     "model_lr": Range(lambda v: v > 0 and math.isfinite(v), "finite and > 0"),
     "model_batch_size": Range(lambda v: v >= 1, ">= 1", integer=True),

@@ -122,8 +122,9 @@ class LLIRLSchema:
     window: int = 1
     sigma: float = 0.25
     min_sigma: float = 0.05
+    noise_dof: Optional[float] = 4.0  # noqa: UP045
     normalise: bool = True
-    likelihood: str = "episode"
+    likelihood: str = "ess"
     temperature: float = 1.0
     hard_counts: bool = False
     model: Optional[str] = None  # noqa: UP045

@@ -14,8 +14,8 @@ from llirl.mixture.conjugate import LENGTHSCALES, PRIOR_PRECISIONS
 
 
 def _linear_mixture(**kwargs) -> ConjugateEnvMixture:
-    """Features [1, x] only, raw units: small enough to check by hand."""
-    kwargs = {"num_features": 0, "normalise": False, "lengthscale": 1.0,
+    """Features [1, x] only, raw units, Gaussian noise: small enough to check by hand."""
+    kwargs = {"num_features": 0, "normalise": False, "lengthscale": 1.0, "noise_dof": None,
               "prior_precision": 0.5, "min_sigma": 0.3, **kwargs}  # fmt: skip
     return ConjugateEnvMixture(1, 1, **kwargs)
 
@@ -186,3 +186,111 @@ def test_puddle_layouts_are_told_apart_when_the_explorer_meets_them(seed):
     found = [mix.infer(*_directed_episodes(k, g)).cluster for k in truth]
     assert adjusted_rand_score(truth, found) == 1.0, found
     assert mix.num_clusters == 3
+
+
+def _mountain_car(power: float, steps: int, generator: torch.Generator) -> tuple:
+    """``(X, Y)`` for ``g2`` from ``steps`` uniform-action steps of gymnasium's
+    MountainCarContinuous dynamics (engine ``power``), restarted at the goal: a deterministic
+    env with a wall that zeroes the velocity and a clipped state, the non-smooth steps of a real
+    env."""
+    position = -0.6 + 0.2 * torch.rand((), generator=generator)
+    velocity = torch.zeros(())
+    xs, ys = [], []
+    for _ in range(steps):
+        action = torch.rand((), generator=generator) * 2 - 1
+        new_velocity = (velocity + action * power - 0.0025 * torch.cos(3 * position)).clamp(
+            -0.07, 0.07
+        )
+        new_position = (position + new_velocity).clamp(-1.2, 0.6)
+        if new_position <= -1.2 and new_velocity < 0:
+            new_velocity = torch.zeros(())
+        xs.append(torch.stack([position, velocity, action]))
+        ys.append(torch.stack([new_position, new_velocity]))
+        position, velocity = new_position, new_velocity
+        if position >= 0.45:  # the goal: a new episode from the start region
+            position, velocity = -0.6 + 0.2 * torch.rand((), generator=generator), torch.zeros(())
+    return torch.stack(xs), torch.stack(ys)
+
+
+_POWERS = (0.0015, 0.0030, 0.0045)
+_CAR_TRUTH = [0, 1, 2, 1, 0, 2, 1]
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_long_episodes_of_a_stock_env_cluster_and_the_cut_does_not_matter(seed):
+    """MountainCar's engine power, one 1000-step exploration episode a period (the env's own
+    length): per-episode units saw one unit of evidence a period and Gaussian noise took the
+    wall's steps for noise, so one cluster was found. With the defaults (effective sample size,
+    Student-t noise) the powers are found, and the same transitions labelled as 10 episodes of
+    100 give the same decisions."""
+    g = torch.Generator().manual_seed(seed)
+    data = [_mountain_car(_POWERS[k], 1000, g) for k in _CAR_TRUTH]
+    decisions = []
+    for episodes in (torch.zeros(1000, dtype=torch.long), torch.arange(1000) // 100):
+        mix = ConjugateEnvMixture(3, 2, generator=torch.Generator().manual_seed(seed))
+        decisions.append([mix.infer(x, y, episodes).cluster for x, y in data])
+    assert decisions[0] == decisions[1]
+    assert adjusted_rand_score(_CAR_TRUTH, decisions[0]) == 1.0, decisions[0]
+    gaussian = ConjugateEnvMixture(3, 2, likelihood="episode", noise_dof=None, zeta=1e-9,
+                                   generator=torch.Generator().manual_seed(seed))  # fmt: skip
+    assert {gaussian.infer(x, y).cluster for x, y in data} == {0}  # the earlier default
+
+
+def test_student_t_noise_gives_a_step_no_model_fits_almost_no_weight():
+    g = torch.Generator().manual_seed(3)
+    x = torch.rand(400, 1, generator=g) * 2 - 1
+    clean = 2 * x + 0.01 * torch.randn(400, 1, generator=g)
+    y = clean.clone()
+    y[::100] += 5.0  # four steps a smooth model cannot fit (a wall)
+    robust = _linear_mixture(noise_dof=4.0, min_sigma=0.01)  # the hand-checkable model, robust
+    phi, yn = robust._design(x, y)
+    weight = robust._robust_weights(phi, yn)
+    assert weight is not None and float(weight[::100].max()) < 1e-3
+    assert float(weight[1:100].min()) > 0.5
+    noise = []
+    for mixture, targets in ((robust, y), (_linear_mixture(min_sigma=0.01), clean),
+                             (_linear_mixture(min_sigma=0.01, noise_dof=None), y)):  # fmt: skip
+        mixture.infer(x, targets)
+        noise.append(float(mixture.noise_std()[0]))
+    # the Student-t noise estimate is the clean data's; the Gaussian one is inflated
+    assert noise[0] == pytest.approx(noise[1], rel=0.1) and noise[2] > 3 * noise[1]
+
+
+def test_absorb_adds_to_one_cluster_without_counting_a_period():
+    mix = ConjugateEnvMixture(2, 1, generator=torch.Generator().manual_seed(0))
+    for t, slope in enumerate((1.0, -1.0)):
+        mix.infer(*_task_data(slope, seed=t))
+    counts, prior = mix.count.clone(), mix.prior.log_prior().clone()
+    x, y, _ = _task_data(-1.0, seed=5, n=50)
+    mix.absorb(x, y, 1)
+    assert mix.count.tolist() == [counts[0].item(), counts[1].item() + 50]
+    assert torch.equal(mix.prior.log_prior(), prior)
+    with pytest.raises(ValueError, match="cluster must be in"):
+        mix.absorb(x, y, 2)
+
+
+def test_effective_samples_count_a_repeated_step_once():
+    """``likelihood="ess"``: independent samples count about as in ``"sum"``; every step
+    recorded twice in a row (the same information, twice the samples) counts about once."""
+    first = _task_data(1.0, seed=0, n=400)
+    second = _task_data(-1.0, seed=1, n=400)
+
+    def evidence(likelihood: str, repeat: int) -> float:
+        mix = ConjugateEnvMixture(
+            2,
+            1,
+            likelihood=likelihood,
+            lengthscale=0.5,
+            prior_precision=0.1,
+            generator=torch.Generator().manual_seed(0),
+        )
+        mix.infer(*first)  # fmt: skip
+        x, y, _ = second
+        x, y = x.repeat_interleave(repeat, 0), y.repeat_interleave(repeat, 0)
+        result = mix.infer(x, y, torch.zeros(x.shape[0], dtype=torch.long))
+        assert result.integrated_time is not None or likelihood != "ess"
+        return result.log_likelihood[0] - result.log_likelihood[1]  # old cluster against new
+
+    assert evidence("ess", 1) == pytest.approx(evidence("sum", 1), rel=0.25)
+    assert evidence("ess", 2) == pytest.approx(evidence("ess", 1), rel=0.25)
+    assert evidence("sum", 2) == pytest.approx(2 * evidence("sum", 1), rel=0.25)

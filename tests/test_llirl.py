@@ -325,3 +325,33 @@ def test_the_start_rule_with_a_graft():
     # new clusters: the graft too must beat the last policy by one combined s.e.
     assert _start_with_graft(scores(-20.0, -12.0, -11.0), expanded=True) == "last"
     assert _start_with_graft(scores(-20.0, -12.0, -10.0), expanded=True) == "graft"
+
+
+def test_a_frozen_explorer_keeps_the_first_periods_policy_and_counts_its_steps(tmp_path):
+    """``explore=frozen``: uniform in the first period, then a snapshot of the policy the first
+    period trained, which explores that period's env once more into its cluster and never
+    changes; its steps count in ``env_steps``; the snapshot travels in the checkpoint. With one
+    cluster and the cluster's policy as every start, training is the uniform run's exactly."""
+    common = ("method=llirl", "env=navigation/puddle", "method.zeta=0", "method.start=cluster",
+              "seed=1", "schedule.num_periods=3")  # fmt: skip
+    r, s = run(tmp_path / "frozen", *common, "method.explore=frozen")
+    u, s_u = run(tmp_path / "uniform", *common)
+    assert np.array_equal(np.load(tmp_path / "frozen" / "returns.npy"),
+                          np.load(tmp_path / "uniform" / "returns.npy"))  # fmt: skip
+    hook = r.method.inference
+    snapshot = hook.behaviour.snapshot_state()
+    assert snapshot is not None and u.method.inference.behaviour.snapshot is None
+    live = r.actor.state_dict()
+    assert any(not torch.equal(live[k], v) for k, v in snapshot.items())  # it stopped learning
+    explored = [sum(rec["explore_steps"] for rec in x.method.records) for x in (r, u)]
+    assert 0 < hook.snapshot_steps <= 16 * 100
+    assert s["env_steps"] - s_u["env_steps"] == explored[0] - explored[1] + hook.snapshot_steps
+    restored = ClusterInferenceHook(
+        r.method.mixture, r.method.library, r.actor,
+        EpisodeCollector(r.env, ExplorationPolicy(hook.behaviour.uniform, r.actor,
+                                                  mode="frozen")),
+        model="g2",
+    )  # fmt: skip
+    restored.load_state_dict(hook.state_dict())
+    assert all(torch.equal(restored.behaviour.snapshot_state()[k], v) for k, v in snapshot.items())
+    assert restored.snapshot_steps == hook.snapshot_steps

@@ -14,9 +14,12 @@ prior_precision: null         # conjugate: the weights' prior precision relative
 window: 1                     # h: consecutive (s, a) steps in one environment-model sample (the paper: 4)
 sigma: 0.25                   # mlp: the constant std of the Gaussian likelihood (eq. 11)
 min_sigma: 0.05               # conjugate: prior guess of the noise std, as a fraction of the targets' spread
+noise_dof: 4.0                # conjugate: Student-t noise with these degrees of freedom (steps no smooth model
+                              # fits weigh little); null: Gaussian noise (the exact conjugate model)
 normalise: true               # models on inputs and targets scaled by the first period's statistics
-likelihood: episode           # episode: mean over an episode's windows, summed over episodes;
-                              # sum: log of eq. 11's product over samples; mean: per-sample mean x temperature
+likelihood: ess               # ess: in effective samples (the log predictive over the integrated autocorrelation
+                              # time of the per-step ratios); episode: mean over an episode's windows, summed
+                              # over episodes; sum: log of eq. 11's product; mean: per-sample mean x temperature
 temperature: 1.0              # scale of the mean log-likelihood (likelihood=mean only)
 hard_counts: false            # CRP table sizes: false sums posteriors (eq. 14), true counts assignments
 model: null                   # environment model g1|g2|g3; null: the env config's (env.model)

@@ -214,7 +214,11 @@ class LLIRL(LifelongMethod):
             return super().evaluation_policy(env, generator)
         base = env.base_env if isinstance(env, TransformedEnv) else env
         bounds = (float(base.action_low), float(base.action_high))
-        explorer = EpisodeCollector(env, UniformPolicy(*bounds, base.act_dim, generator=generator))
+        behaviour: Any = UniformPolicy(*bounds, base.act_dim, generator=generator)
+        snapshot = getattr(self.inference.behaviour, "snapshot", None)
+        if snapshot is not None:  # a frozen explorer judges every task with its own behaviour
+            behaviour = ExplorationPolicy(behaviour, snapshot, mode="policy", generator=generator)
+        explorer = EpisodeCollector(env, behaviour)
         x, y, episodes, _ = exploration_windows(
             explorer.rollout,
             self.explore_episodes or 1,

@@ -189,6 +189,13 @@ class ClusterInferenceHook(TrainerHookBase):
                 "explorer must be a torchrl collector or a callable returning a batch, got "
                 f"{type(explorer).__name__}"
             )
+        if getattr(getattr(explorer, "policy", None), "mode", None) == "frozen" and not callable(
+            getattr(mixture, "absorb", None)
+        ):
+            raise TypeError(
+                f"a frozen explorer needs a mixture with absorb(x, y, cluster); "
+                f"{type(mixture).__name__} has none"
+            )
         self.mixture, self.library, self.actor, self.explorer = mixture, library, actor, explorer
         self.model, self.window, self.explore_batches = model, int(window), int(explore_batches)
         self.new_policy_init = new_policy_init
@@ -199,6 +206,8 @@ class ClusterInferenceHook(TrainerHookBase):
         self.on_result = on_result
         self.mask_key = mask_key
         self.assignments: list[int] = []
+        #: the env steps of a frozen explorer's extra exploration when it took its snapshot
+        self.snapshot_steps = 0
 
     def register(self, trainer: Trainer, name: str = "cluster_inference") -> None:
         trainer.register_module(name, self)
@@ -337,19 +346,39 @@ class ClusterInferenceHook(TrainerHookBase):
         if self.on_result is not None:
             self.on_result(period, result, record)
 
+    @property
+    def behaviour(self) -> Any:
+        """The exploration's behaviour policy, when the explorer is a collector that has one."""
+        return getattr(self.explorer, "policy", None)
+
     def on_period_end(self, period: int) -> None:
-        return None
+        """A frozen explorer takes its snapshot when the first period ends, and explores that
+        period's environment once more with it, so that the cluster it was inferred for has
+        seen what the snapshot's behaviour sees before any later period is compared with it
+        (the same environment: strictly online). Its steps count in ``env_steps``."""
+        behaviour = self.behaviour
+        if not getattr(behaviour, "awaits_freeze", False) or not self.assignments:
+            return
+        behaviour.freeze()
+        x, y, _, steps = self.explore()
+        self.mixture.absorb(x, y, self.assignments[-1])
+        self.snapshot_steps = steps
+        if self.state is not None:
+            self.state.env_steps += steps
 
     def _explorer_state(self) -> Any:
         state_dict = getattr(self.explorer, "state_dict", None)
         return None if state_dict is None else state_dict()
 
     def state_dict(self) -> dict[str, Any]:
+        snapshot = getattr(self.behaviour, "snapshot_state", None)
         return {
             "assignments": list(self.assignments),
             "generator": None if self.generator is None else self.generator.get_state(),
             "explorer": self._explorer_state(),
             "comparison": None if self.comparison is None else self.comparison.state_dict(),
+            "snapshot": None if snapshot is None else snapshot(),
+            "snapshot_steps": self.snapshot_steps,
         }
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
@@ -360,6 +389,9 @@ class ClusterInferenceHook(TrainerHookBase):
             self.explorer.load_state_dict(state_dict["explorer"])
         if self.comparison is not None and state_dict.get("comparison") is not None:
             self.comparison.load_state_dict(state_dict["comparison"])
+        if state_dict.get("snapshot") is not None:
+            self.behaviour.freeze(state_dict["snapshot"])
+        self.snapshot_steps = int(state_dict.get("snapshot_steps", 0))
 
 
 class PolicyWriteBackHook(TrainerHookBase):

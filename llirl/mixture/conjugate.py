@@ -16,9 +16,13 @@ data estimate. Such a model is summarised exactly by a few sufficient statistics
 * the M-step of eq. 18 becomes exact: the period's statistics, weighted by the posterior, are
   added to every cluster's. Nothing of the period's data is kept but those sums.
 
-The likelihood is counted in episodes by default (``likelihood="episode"``): the steps of one
-episode share the agent's path and the model's errors along it, so treating them as independent
-would make every small difference look like overwhelming evidence.
+The likelihood is counted in effective samples by default (``likelihood="ess"``): the steps of
+one episode share the agent's path and the model's errors along it, so treating them as
+independent would make every small difference look like overwhelming evidence, while counting one
+unit per episode makes the answer depend on where the exploration was cut into episodes. The
+effective sample size of the per-step log-likelihood ratios depends on neither. The noise is
+Student-t by default (``noise_dof``), so that the few steps of a real environment that no smooth
+model fits (walls, clipping) do not hide the differences between tasks.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ from torch import nn
 from llirl.choices import LikelihoodMode, check_settings
 from llirl.errors import NumericalError
 from llirl.mixture.crp import CRPPrior
+from llirl.mixture.information import integrated_time
 from llirl.mixture.mixture import (
     MIN_POSTERIOR,
     InferenceResult,
@@ -48,6 +53,10 @@ LENGTHSCALES: tuple[float, ...] = (0.1, 0.2, 0.3, 0.5, 1.0, 2.0)
 PRIOR_PRECISIONS: tuple[float, ...] = (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
 #: The choice reads at most this many samples of the first period, spread over all of it.
 CHOICE_SAMPLES = 1024
+#: Reweighting steps of the Student-t noise's per-sample weights (``noise_dof``).
+ROBUST_STEPS = 3
+#: The median absolute deviation of a Gaussian times this is its standard deviation.
+MAD_TO_STD = 1.4826
 
 
 class RandomFeatures(nn.Module):
@@ -103,13 +112,17 @@ class ConjugateEnvMixture(nn.Module):
         out_dim: model output width.
 
     Keyword Args:
-        zeta: CRP concentration, ``>= 0``; ``0`` keeps one cluster. Defaults to ``1e-9``: in the
-            ``"episode"`` units a new cluster then needs about 20 nats more evidence than an
-            old one, which the first visits of distinct tasks give many times over and
-            revisits rarely do (measured on six environments).
-        likelihood: ``"episode"`` (the log predictive times episodes / samples: one unit of
-            evidence per episode), ``"sum"`` (samples taken as independent, as eq. 11 does) or
-            ``"mean"`` (per sample, times ``temperature``). Defaults to ``"episode"``.
+        zeta: CRP concentration, ``>= 0``; ``0`` keeps one cluster. Defaults to ``1e-9``: a new
+            cluster needs about 20 nats more evidence than an old one, counted in independent
+            steps (``likelihood="ess"``), which the first visits of distinct tasks give many
+            times over and revisits rarely do (measured on eight environments).
+        likelihood: ``"ess"`` (each cluster's evidence against a new one divided by the
+            integrated autocorrelation time of its per-step log-likelihood ratios: counted in
+            effective samples, whatever the episode boundaries; see
+            :mod:`llirl.mixture.information`), ``"episode"`` (the log predictive times episodes /
+            samples: one unit of evidence per episode), ``"sum"`` (samples taken as independent,
+            as eq. 11 does) or ``"mean"`` (per sample, times ``temperature``). Defaults to
+            ``"ess"``.
         temperature: the scale of the ``"mean"`` log-likelihood. Defaults to ``1.0``.
         hard_counts: CRP counts of assignments instead of posterior sums. Defaults to ``False``.
         num_features: random Fourier features on top of the constant and the inputs. Defaults
@@ -122,6 +135,11 @@ class ConjugateEnvMixture(nn.Module):
         min_sigma: the prior guess of the noise std, in normalised units (the inverse-gamma prior
             has shape 1 and scale ``min_sigma^2``): errors this small count as noise. Defaults to
             ``0.05``.
+        noise_dof: Student-t noise with these degrees of freedom (a Gaussian whose precision
+            each sample scales, found by reweighting; see :meth:`_robust_weights`): a step no
+            smooth model fits, a wall, a clipped state, weighs almost nothing instead of
+            inflating the noise estimate until real differences vanish. ``None``: Gaussian
+            noise, the exact conjugate model. Defaults to ``4.0``.
         normalise: inputs and targets scaled by the first period's statistics. Defaults to
             ``True``.
         generator: draws the random features.
@@ -141,20 +159,21 @@ class ConjugateEnvMixture(nn.Module):
         out_dim: int,
         *,
         zeta: float = 1e-9,
-        likelihood: LikelihoodMode = "episode",
+        likelihood: LikelihoodMode = "ess",
         temperature: float = 1.0,
         hard_counts: bool = False,
         num_features: int = 256,
         lengthscale: float | None = None,
         prior_precision: float | None = None,
         min_sigma: float = 0.05,
+        noise_dof: float | None = 4.0,
         normalise: bool = True,
         generator: torch.Generator | None = None,
         device: str | torch.device = "cpu",
     ) -> None:
         super().__init__()
         check_settings(likelihood=likelihood, temperature=temperature, lengthscale=lengthscale,
-                       prior_precision=prior_precision, min_sigma=min_sigma,
+                       prior_precision=prior_precision, min_sigma=min_sigma, noise_dof=noise_dof,
                        num_features=num_features, zeta=zeta)  # fmt: skip
         for name, count in (("in_dim", in_dim), ("out_dim", out_dim)):
             if int(count) < 1:
@@ -166,6 +185,7 @@ class ConjugateEnvMixture(nn.Module):
         self.choose_precision = prior_precision is None
         self.prior_precision = 1.0 if prior_precision is None else float(prior_precision)
         self.min_sigma = float(min_sigma)
+        self.noise_dof = None if noise_dof is None else float(noise_dof)
         self.device = torch.device(device)
         generator = generator if generator is not None else torch.Generator().manual_seed(0)
         self.features = RandomFeatures(
@@ -191,14 +211,57 @@ class ConjugateEnvMixture(nn.Module):
         return int(self.count.numel())
 
     # ------------------------------------------------------------------------------ evidence
+    def _design(self, x: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(Phi, Y)``: the features of the normalised inputs and the normalised targets."""
+        return self.features(self.x_norm(x)), self.y_norm(y).to(torch.float64)
+
     def _statistics(
         self, x: torch.Tensor, y: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-        """``(n, Phi^T Phi, Phi^T Y, diag(Y^T Y))`` of a normalised batch."""
-        phi = self.features(self.x_norm(x))
-        yn = self.y_norm(y).to(torch.float64)
-        n = torch.tensor(float(x.shape[0]), dtype=torch.float64, device=phi.device)
-        return n, phi.T @ phi, phi.T @ yn, (yn * yn).sum(0)
+        """``(n, Phi^T Phi, Phi^T Y, diag(Y^T Y))`` of a normalised batch (unweighted)."""
+        return self._sums(*self._design(x, y))
+
+    @staticmethod
+    def _sums(
+        phi: torch.Tensor, yn: torch.Tensor, weight: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The sufficient statistics, each sample's terms scaled by its precision weight."""
+        n = torch.tensor(float(phi.shape[0]), dtype=torch.float64, device=phi.device)
+        if weight is None:
+            return n, phi.T @ phi, phi.T @ yn, (yn * yn).sum(0)
+        weighted = phi * weight.unsqueeze(-1)
+        return n, weighted.T @ phi, weighted.T @ yn, (weight.unsqueeze(-1) * yn * yn).sum(0)
+
+    def _robust_weights(self, phi: torch.Tensor, yn: torch.Tensor) -> torch.Tensor | None:
+        """Each sample's precision weight under Student-t noise with ``noise_dof`` degrees of
+        freedom, ``None`` for Gaussian noise.
+
+        Student-t noise is a Gaussian whose precision is scaled per sample by a latent ``w``; its
+        expectation given the sample, ``(nu + D) / (nu + sum_d e_d^2 / sigma_d^2)``, is found by
+        a few reweighting steps against the period's own posterior-mean fit (EM for the
+        t-distribution). A step no smooth model of this data fits (a wall that zeroes the
+        velocity, a clipped state, a termination) gets a weight near zero, so that it neither
+        inflates the noise estimate, which would hide every real difference, nor counts as
+        evidence against a cluster. The weights are kept for the period: every cluster and the
+        new one are judged on the same weighted data, and the M-step adds the same weighted
+        statistics (``sum log w``, the one term of the marginal the weights add, is the same for
+        every cluster and left out).
+        """
+        if self.noise_dof is None:
+            return None
+        nu, width = self.noise_dof, yn.shape[-1]
+        eye = torch.eye(phi.shape[-1], dtype=phi.dtype, device=phi.device)
+        weight = torch.ones(phi.shape[0], dtype=phi.dtype, device=phi.device)
+        floor = (self.min_sigma * 1e-3) ** 2
+        for step in range(ROBUST_STEPS):
+            _, gram, cross, _ = self._sums(phi, yn, weight)
+            error = yn - phi @ torch.linalg.solve(gram + self.prior_precision * eye, cross)
+            if step == 0:  # a scale the outliers cannot inflate: the median absolute error
+                variance = (MAD_TO_STD * error.abs().median(0).values).pow(2)
+            else:
+                variance = (weight.unsqueeze(-1) * error.pow(2)).sum(0) / weight.sum()
+            weight = (nu + width) / (nu + (error.pow(2) / variance.clamp_min(floor)).sum(-1))
+        return weight
 
     @overload
     def log_marginal(
@@ -285,13 +348,71 @@ class ConjugateEnvMixture(nn.Module):
         return torch.cat([joint - self.evidence, new])
 
     def _scale(self, num_samples: int, episodes: torch.Tensor | None) -> float:
-        """The factor turning a log predictive over samples into the configured units."""
+        """The factor turning a log predictive over samples into the ``sum``, ``mean`` or
+        ``episode`` units."""
         if self.likelihood_mode == "sum":
             return 1.0
         if self.likelihood_mode == "mean":
             return self.temperature / num_samples
         episodes_seen = 1 if episodes is None else int(torch.unique(episodes).numel())
         return episodes_seen / num_samples
+
+    def _per_sample(
+        self,
+        phi: torch.Tensor,
+        yn: torch.Tensor,
+        stats: tuple[torch.Tensor, ...],
+        weight: torch.Tensor | None,
+    ) -> torch.Tensor:
+        """``[L + 1, N]``: each sample's log density under each cluster's posterior and under
+        the period's own (the new cluster after this data), Gaussian with the posterior-mean
+        weights and noise. Only their correlation along the trajectories is used."""
+        n, gram, cross, square = stats
+        count = torch.cat([self.count, n.view(1)])
+        grams = torch.cat([self.gram, gram.unsqueeze(0)])
+        crosses = torch.cat([self.cross, cross.unsqueeze(0)])
+        squares = torch.cat([self.square, square.unsqueeze(0)])
+        eye = torch.eye(grams.shape[-1], dtype=grams.dtype, device=grams.device)
+        chol, info = torch.linalg.cholesky_ex(grams + self.prior_precision * eye)
+        if bool((info != 0).any()):
+            raise NumericalError("environment-model precision (not positive definite)")
+        mean = torch.cholesky_solve(crosses, chol)  # [L + 1, F, D]
+        b0 = self.min_sigma**2
+        b_n = (b0 + 0.5 * (squares - (crosses * mean).sum(-2))).clamp_min(b0 * 1e-6)
+        variance = (b_n / (1.0 + 0.5 * count).unsqueeze(-1)).unsqueeze(1)  # [L + 1, 1, D]
+        error = yn.unsqueeze(0) - torch.einsum("nf,lfd->lnd", phi, mean)
+        squared = error.pow(2) if weight is None else error.pow(2) * weight.view(1, -1, 1)
+        return -0.5 * (squared / variance + torch.log(variance)).sum(-1)
+
+    def _in_units(
+        self,
+        raw: torch.Tensor,
+        phi: torch.Tensor,
+        yn: torch.Tensor,
+        stats: tuple[torch.Tensor, ...],
+        episodes: torch.Tensor | None,
+        weight: torch.Tensor | None,
+    ) -> tuple[torch.Tensor, list[float] | None]:
+        """The log predictives ``raw`` ``[L + 1]`` in the configured units, and with
+        ``likelihood="ess"`` the integrated autocorrelation times measured.
+
+        ``"ess"``: each cluster's evidence against the new one, ``raw_l - raw_new``, is a sum of
+        per-step log-likelihood ratios; the integrated autocorrelation time ``tau_l`` of each
+        such series along the trajectories (and of the new cluster's own per-step log
+        densities) is measured, and every entry is divided by the largest: the period's data
+        count as ``N / tau`` independent steps, whatever the episode boundaries. One factor for
+        all entries keeps the posterior a tempered posterior (the likelihood to the power
+        ``1 / tau``), coherent between every pair of clusters, and the most correlated series
+        sets it: with a per-entry factor a revisit whose ratio to the true cluster happens to
+        look less correlated lost to a new cluster (measured: 3 of 6 seeds of four recurring
+        goal sites split a site at zeta 1e-30, against none).
+        """
+        if self.likelihood_mode != "ess":
+            return raw * self._scale(phi.shape[0], episodes), None
+        per_sample = self._per_sample(phi, yn, stats, weight)
+        ratios = per_sample[:-1] - per_sample[-1:]
+        times = integrated_time(torch.cat([ratios, per_sample[-1:]]), episodes)
+        return raw / times.max(), times.tolist()
 
     def posterior(self, log_likelihood: torch.Tensor, log_prior: torch.Tensor) -> torch.Tensor:
         """The posterior over clusters (eq. 16), normalised by log-sum-exp."""
@@ -304,8 +425,11 @@ class ConjugateEnvMixture(nn.Module):
         """The predictive log-likelihood of ``(X, Y)`` under each existing cluster, ``[L]``, in
         the configured units; changes nothing."""
         x, y, episodes = check_batch(x, y, episodes, self.in_dim, self.out_dim, self.device)
-        stats = self._statistics(x, y)
-        return self._predictive(stats)[: self.num_clusters] * self._scale(x.shape[0], episodes)
+        phi, yn = self._design(x, y)
+        weight = self._robust_weights(phi, yn)
+        stats = self._sums(phi, yn, weight)
+        log_lik, _ = self._in_units(self._predictive(stats), phi, yn, stats, episodes, weight)
+        return log_lik[: self.num_clusters]
 
     def score(
         self, x: torch.Tensor, y: torch.Tensor, episodes: torch.Tensor | None = None
@@ -380,10 +504,12 @@ class ConjugateEnvMixture(nn.Module):
         self.y_norm.fit(y)
         if first:
             self._choose_hyperparameters(x, y)
-        stats = self._statistics(x, y)
+        phi, yn = self._design(x, y)
+        weight = self._robust_weights(phi, yn)
+        stats = self._sums(phi, yn, weight)
         old = self.num_clusters
         log_prior = self.prior.log_prior()
-        log_lik = self._predictive(stats) * self._scale(x.shape[0], episodes)
+        log_lik, times = self._in_units(self._predictive(stats), phi, yn, stats, episodes, weight)
         initial_log = torch.log_softmax(log_lik + log_prior, dim=0)
         if not bool(torch.isfinite(initial_log).any()):
             raise NumericalError("environment-model posterior")
@@ -412,7 +538,22 @@ class ConjugateEnvMixture(nn.Module):
             em_steps=1,
             num_samples=int(x.shape[0]),
             noise_std=self.noise_std().tolist(),
+            integrated_time=times,
         )
+
+    @torch.no_grad()
+    def absorb(self, x: torch.Tensor, y: torch.Tensor, cluster: int) -> None:
+        """Adds data known to come from ``cluster`` (more exploration of the environment it was
+        inferred for) to its statistics, with the same noise weights as :meth:`infer`; the CRP
+        counts are left as they are."""
+        if not 0 <= cluster < self.num_clusters:
+            raise ValueError(f"cluster must be in [0, {self.num_clusters}), got {cluster}")
+        x, y, _ = check_batch(x, y, None, self.in_dim, self.out_dim, self.device)
+        phi, yn = self._design(x, y)
+        stats = self._sums(phi, yn, self._robust_weights(phi, yn))
+        posterior = self.count.new_zeros(self.num_clusters)
+        posterior[cluster] = 1.0
+        self._m_step(stats, posterior)
 
     def _open_cluster(self) -> None:
         """Appends an empty cluster (the prior) to every statistic."""

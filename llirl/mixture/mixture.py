@@ -32,6 +32,7 @@ from llirl.choices import (
 )
 from llirl.errors import NumericalError
 from llirl.mixture.crp import CRPPrior
+from llirl.mixture.information import integrated_time
 from llirl.mixture.loss import MixtureMStepLoss
 from llirl.mixture.models import EnvModel
 from llirl.mixture.normaliser import Normaliser
@@ -56,6 +57,9 @@ class InferenceResult:
     em_steps: int
     num_samples: int
     noise_std: list[float] | None = None
+    #: ``likelihood="ess"``: the integrated autocorrelation time of each cluster's per-step
+    #: log-likelihood ratios against the new cluster, then of the new cluster's own
+    integrated_time: list[float] | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -79,6 +83,8 @@ class Mixture(Protocol):
     def infer(
         self, x: torch.Tensor, y: torch.Tensor, episodes: torch.Tensor | None = None
     ) -> InferenceResult: ...
+
+    def absorb(self, x: torch.Tensor, y: torch.Tensor, cluster: int) -> None: ...
 
 
 class _Scored(Protocol):
@@ -318,6 +324,9 @@ class EnvModelMixture(nn.Module):
             return per_sample.sum(-1)
         if self.likelihood_mode == "mean":
             return per_sample.mean(-1) * self.temperature
+        if self.likelihood_mode == "ess":
+            # each model's per-step log-likelihoods counted as N / tau independent steps
+            return per_sample.sum(-1) / integrated_time(per_sample, episodes)
         return episode_sum(per_sample, episodes)
 
     def posterior(self, log_likelihood: torch.Tensor, log_prior: torch.Tensor) -> torch.Tensor:
@@ -381,6 +390,15 @@ class EnvModelMixture(nn.Module):
             return None
         held_out = torch.isin(episodes, ids[len(ids) - n_out :])
         return ~held_out, held_out
+
+    def absorb(self, x: torch.Tensor, y: torch.Tensor, cluster: int) -> None:
+        """Fits cluster ``cluster``'s model to data known to come from it (more exploration of
+        the environment it was inferred for), one M-step with all the weight on it; the CRP
+        counts are left as they are."""
+        x, y, _ = check_batch(x, y, None, self.in_dim, self.out_dim, self.device)
+        posterior = torch.zeros(self.num_clusters, dtype=torch.float64)
+        posterior[cluster] = 1.0
+        self.m_step(self.x_norm(x), self.y_norm(y), posterior)
 
     def infer(
         self, x: torch.Tensor, y: torch.Tensor, episodes: torch.Tensor | None = None

@@ -4,10 +4,15 @@ The paper explores every new environment with a uniform policy. That sees the re
 dynamics everywhere a little, and on tasks that differ only where the agent actually goes (a
 puddle across the path to the goal) it sees almost nothing that tells them apart. Exploring with
 the policy trained last sees exactly the places that matter for the agent, and a mix sees both.
+But the policy trained last changes from period to period, and data gathered by a different
+behaviour looks like a different environment. The frozen explorer keeps one behaviour for the
+whole run: the policy as the first period left it (heading where that task's reward was), a
+snapshot that never trains again, so that what differs between periods' data is the task.
 """
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
@@ -45,8 +50,9 @@ class ExplorationPolicy(TensorDictModuleBase):
             a ``sample(observation) -> (action, log_prob)`` method.
 
     Keyword Args:
-        mode: ``"uniform"`` (the paper), ``"policy"`` or ``"mixed"``. Defaults to ``"uniform"``.
-        generator: the generator the actor samples from while exploring.
+        mode: ``"uniform"`` (the paper), ``"policy"``, ``"mixed"`` or ``"frozen"`` (uniform until
+            :meth:`freeze`, then a fixed snapshot of the actor). Defaults to ``"uniform"``.
+        generator: the generator the actor (or its snapshot) samples from while exploring.
     """
 
     def __init__(
@@ -64,14 +70,34 @@ class ExplorationPolicy(TensorDictModuleBase):
             raise TypeError(f"explore={mode!r} needs an actor with a sample(observation) method")
         self.uniform, self.mode, self.generator = uniform, mode, generator
         object.__setattr__(self, "actor", actor)  # not a child: the learner owns its weights
+        object.__setattr__(self, "snapshot", None)  # the frozen explorer, once taken
         self.in_keys, self.out_keys = list(uniform.in_keys), list(uniform.out_keys)
+
+    @property
+    def awaits_freeze(self) -> bool:
+        """Whether this is a frozen explorer that has not taken its snapshot yet."""
+        return self.mode == "frozen" and self.snapshot is None
+
+    def freeze(self, weights: dict[str, torch.Tensor] | None = None) -> None:
+        """Takes the snapshot: a copy of the actor with its current weights (or ``weights``, a
+        ``state_dict`` of it, when restoring a run), kept apart from the learner for good."""
+        snapshot = copy.deepcopy(self.actor)
+        if weights is not None:
+            snapshot.load_state_dict(weights)
+        snapshot.requires_grad_(False)
+        object.__setattr__(self, "snapshot", snapshot)
+
+    def snapshot_state(self) -> dict[str, torch.Tensor] | None:
+        """The snapshot's weights (for a checkpoint), ``None`` before :meth:`freeze`."""
+        return None if self.snapshot is None else dict(self.snapshot.state_dict())
 
     @torch.no_grad()
     def sample(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        if self.mode == "uniform":
+        if self.mode == "uniform" or self.awaits_freeze:
             return self.uniform.sample(observation)
-        with sampling_from(self.actor, self.generator):
-            action, log_prob = self.actor.sample(observation)
+        actor = self.actor if self.snapshot is None else self.snapshot
+        with sampling_from(actor, self.generator):
+            action, log_prob = actor.sample(observation)
         if self.mode == "mixed":
             rows = observation.shape[0] // 2
             u_action, u_log_prob = self.uniform.sample(observation[:rows])
