@@ -1,0 +1,105 @@
+"""The default mixture on environments whose tasks differ by small per-step amounts, as a user
+meets them: a stock gymnasium env through stock torchrl parts, and MuJoCo locomotion."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from sklearn.metrics import adjusted_rand_score
+
+from llirl.collectors import EpisodeCollector
+from llirl.mixture import ConjugateEnvMixture, build_windows
+from llirl.policies import UniformPolicy
+
+POWERS = (0.0015, 0.0030, 0.0045)
+TRUTH = [0, 1, 2, 1, 0, 2, 1]
+
+
+def _set_power(env, task: torch.Tensor, rows: torch.Tensor | None) -> None:
+    env.unwrapped.power = float(task.reshape(-1)[0])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1])
+def test_stock_mountain_car_with_its_own_999_step_episodes(seed):
+    """``GymEnv("MountainCarContinuous-v0")``, the engine power recurring A B C B A C B, a stock
+    ``Collector`` + ``ClipPPOLoss`` + ``Trainer``, ``TaskSchedule(apply_task=...)``, the mixture
+    with its defaults, and one uniform exploration episode of the env's own 999 steps a period
+    (the recipe of docs/own_env.md): the clusters are the powers."""
+    from tensordict.nn import NormalParamExtractor, TensorDictModule
+    from torchrl.collectors import Collector
+    from torchrl.envs import GymEnv, TransformedEnv
+    from torchrl.envs.utils import RandomPolicy
+    from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
+    from torchrl.objectives import ClipPPOLoss
+    from torchrl.trainers import Trainer
+
+    from llirl.methods import ClusterInferenceHook, PolicyLibrary, PolicyWriteBackHook
+    from llirl.periods import IterationRecorder, LifelongState, PeriodClock
+    from llirl.transforms import TaskSchedule
+
+    torch.manual_seed(seed)
+    tasks = torch.tensor([[POWERS[k]] for k in TRUTH])
+    schedule = TaskSchedule(tasks, apply_task=_set_power)
+    env = TransformedEnv(GymEnv("MountainCarContinuous-v0"), schedule)
+    env.set_seed(seed)
+    net = torch.nn.Sequential(MLP(in_features=2, out_features=2, num_cells=[16]),
+                              NormalParamExtractor())  # fmt: skip
+    actor = ProbabilisticActor(TensorDictModule(net, ["observation"], ["loc", "scale"]),
+                               in_keys=["loc", "scale"], distribution_class=TanhNormal,
+                               distribution_kwargs={"low": -1.0, "high": 1.0},
+                               return_log_prob=True)  # fmt: skip
+    critic = ValueOperator(MLP(in_features=2, out_features=1, num_cells=[16]), ["observation"])
+    loss = ClipPPOLoss(actor, critic)
+    optimizer = torch.optim.Adam(loss.parameters(), lr=3e-4)
+    frames, total = 999, 999 * len(TRUTH)  # one PPO iteration (one whole episode) a period
+    collector = Collector(env, actor, frames_per_batch=frames, total_frames=total,
+                          reset_at_each_iter=True)  # fmt: skip
+    explorer = Collector(env, RandomPolicy(env.action_spec), frames_per_batch=999,
+                         reset_at_each_iter=True)  # fmt: skip
+    trainer = Trainer(collector=collector, total_frames=total, frame_skip=1,
+                      optim_steps_per_batch=1, loss_module=loss, optimizer=optimizer,
+                      progress_bar=False)  # fmt: skip
+    state = LifelongState(num_periods=len(TRUTH), iterations=1)
+    PeriodClock(state, schedule).register(trainer)
+    IterationRecorder(state).register(trainer)
+    library = PolicyLibrary()
+    inference = ClusterInferenceHook(ConjugateEnvMixture(3, 2), library, actor, explorer,
+                                     model="g2", window=1, optimizer=optimizer, state=state,
+                                     action_bounds=(-1.0, 1.0))  # fmt: skip
+    inference.register(trainer)
+    PolicyWriteBackHook(library, actor, optimizer).register(trainer)
+    trainer.train()
+    env.close(raise_if_closed=False)
+    assert adjusted_rand_score(TRUTH, inference.assignments) >= 0.8, inference.assignments
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("robot", ["halfcheetah", "hopper"])
+def test_locomotion_target_velocities_recurring(robot):
+    """Three target velocities recurring over 9 periods, the env config's exploration (3 uniform
+    batches of 16 episodes), the reward model ``g1``, the mixture with its defaults: the
+    velocities are found (K or K + 1 clusters) on two seeds."""
+    from llirl.envs import LocomotionEnv
+
+    velocities = {"halfcheetah": (0.2, 0.8, 1.4), "hopper": (0.1, 0.5, 0.9)}[robot]
+    truth = [0, 1, 2, 1, 0, 2, 1, 0, 2]
+    for seed in (0, 1):
+        env = LocomotionEnv(robot, batch_size=16, generator=torch.Generator().manual_seed(seed))
+        explorer = EpisodeCollector(env, UniformPolicy(
+            env.action_low, env.action_high, env.act_dim,
+            generator=torch.Generator().manual_seed(seed)))  # fmt: skip
+        mixture, found = None, []
+        for k in truth:
+            env.set_task(torch.tensor([velocities[k]]))
+            parts = [build_windows(explorer.rollout(), "g1", 1, action_bounds=(-1.0, 1.0))
+                     for _ in range(3)]  # fmt: skip
+            x = torch.cat([p[0] for p in parts])
+            y = torch.cat([p[1] for p in parts])
+            episodes = torch.cat([p[2] + 16 * i for i, p in enumerate(parts)])
+            if mixture is None:
+                mixture = ConjugateEnvMixture(x.shape[1], 1,
+                                              generator=torch.Generator().manual_seed(seed))  # fmt: skip
+            found.append(mixture.infer(x, y, episodes).cluster)
+        assert mixture is not None and mixture.num_clusters in (3, 4), found
+        assert adjusted_rand_score(truth, found) >= 0.8, (seed, found)
