@@ -98,8 +98,8 @@ def test_locomotion_target_velocities_recurring(robot):
             y = torch.cat([p[1] for p in parts])
             episodes = torch.cat([p[2] + 16 * i for i, p in enumerate(parts)])
             if mixture is None:
-                mixture = ConjugateEnvMixture(x.shape[1], 1,
-                                              generator=torch.Generator().manual_seed(seed))  # fmt: skip
+                models = torch.Generator().manual_seed(seed)
+                mixture = ConjugateEnvMixture(x.shape[1], 1, generator=models)
             found.append(mixture.infer(x, y, episodes).cluster)
         assert mixture is not None and mixture.num_clusters in (3, 4), found
         assert adjusted_rand_score(truth, found) >= 0.8, (seed, found)
