@@ -17,6 +17,9 @@ from omegaconf import OmegaConf
 
 from llirl.errors import ConfigError
 from llirl.report import ReportSettings, build_report
+from llirl.report.groups import RunGroup
+from llirl.report.protocol import PROTOCOL_COLUMNS, Protocol, pooled_protocol, run_protocol
+from llirl.report.runs import load_run
 from llirl.report.stats import bootstrap_band, generator, iterations_to_threshold
 from tests.conftest import ROOT, compose_config
 
@@ -40,6 +43,8 @@ def make_run(
     num_clusters: int | None = None,
     assignments: list[int] | None = None,
     method_settings: dict[str, Any] | None = None,
+    episodes: int = 4,
+    labels: list[int] | None = None,
 ) -> Path:
     """A run directory as ``pipelines.lifelong`` writes it (the contract of llirl.rundir)."""
     run_dir = root / name
@@ -49,11 +54,12 @@ def make_run(
     per_period = done.mean(axis=1)
     summary = {
         "method": method, "env": env, "seed": seed, "num_periods": returns.shape[0],
-        "iterations": returns.shape[1], "episodes": 4, "mean_return": float(done.mean()),
+        "iterations": returns.shape[1], "episodes": episodes, "mean_return": float(done.mean()),
         "se_return": float(per_period.std(ddof=1) / np.sqrt(per_period.shape[0])),
         "jumpstart_return": float(done[:, 0].mean()),
         "final_return": float(done[:, -1].mean()), "num_clusters": num_clusters,
-        "assignments": assignments, "tasks": GOALS[: returns.shape[0]], "env_steps": 100,
+        "assignments": assignments, "tasks": GOALS[: returns.shape[0]], "labels": labels,
+        "env_steps": 100,
         "wall_time_s": 1.0, "status": status,
     }  # fmt: skip
     (run_dir / "summary.json").write_text(json.dumps(summary))
@@ -62,7 +68,7 @@ def make_run(
         "method": {"name": method, **(method_settings or {})},
         "seed": seed,
         "schedule": {"num_periods": None, "tasks_file": None},
-        "train": {"iterations": returns.shape[1], "episodes": 4},
+        "train": {"iterations": returns.shape[1], "episodes": episodes},
     }
     OmegaConf.save(OmegaConf.create(config), run_dir / "config.yaml")
     return run_dir
@@ -101,6 +107,7 @@ def test_table_has_known_means_se_and_the_paper_numbers(tmp_path):
     assert row_of(table, "ca")[1:3] == [f"-3.00 ± {SE:.2f}", "-33.82"]
     assert row_of(table, "llirl")[1:3] == [f"-2.00 ± {SE:.2f}", "-11.36"]
     assert "over the run's T per-period means" in table  # one seed: se over periods
+    assert "Protocol of every cell: 4 periods x 3 iterations x 4 episodes per iteration" in table
     rows = {r["method"]: r for r in read_csv(out / "table.csv")}
     ca = rows["ca"]
     assert float(ca["mean_return"]) == pytest.approx(-3.0)
@@ -140,7 +147,7 @@ def test_cluster_table_counts_and_labels_variants_by_setting(tmp_path):
     assert rows["llirl (zeta=2)"]["num_clusters_per_seed"] == "7;7"
     assert rows["ca"]["num_clusters"] == "1.0"
     assert rows["llirl (zeta=2)"]["paper_num_clusters"] == "6"
-    assert row_of(built.clusters, "llirl (zeta=0.5)")[3] == "4 (3, 5)"
+    assert row_of(built.clusters, "llirl (zeta=0.5)")[2:6] == ["4 x 3 x 4", "2", "0, 1", "4 (3, 5)"]
 
 
 def test_bootstrap_bands_are_reproducible_with_a_seed():
@@ -280,3 +287,81 @@ def test_command_line_writes_only_the_report(tmp_path):
     proc = subprocess.run(bad, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "runs: missing does not exist" in proc.stderr
     assert not (tmp_path / "bad").exists()
+
+
+#: A second protocol: two periods of two iterations, of eight episodes each.
+SHORT = RETURNS[:2, :2]
+SHORT_PROTOCOL = ("2", "2", "8")
+
+
+def protocol_of(row: dict[str, str]) -> tuple[str, ...]:
+    return tuple(row[c] for c in PROTOCOL_COLUMNS[:3])
+
+
+def test_every_csv_row_names_its_protocol_and_n_and_protocols_are_rows_apart(tmp_path):
+    runs = tmp_path / "runs"
+    for seed in (0, 1):
+        make_run(runs, f"ca_{seed}", seed=seed, returns=RETURNS + seed)
+        make_run(runs, f"ca_short_{seed}", seed=seed, returns=SHORT - 10.0 * seed, episodes=8)
+        make_run(runs, f"llirl_{seed}", method="llirl", seed=seed, returns=RETURNS + 1.0,
+                 num_clusters=2, assignments=[1, 2, 1, 2], labels=[0, 1, 0, 1])  # fmt: skip
+    out, built = report(tmp_path)
+    for name in ("table", "clusters", "multiseed", "continual"):
+        rows = read_csv(out / f"{name}.csv")
+        assert rows, name
+        for row in rows:
+            assert protocol_of(row) in {("4", "3", "4"), SHORT_PROTOCOL}, (name, row)
+            assert row["n"] == "2", (name, row)
+    ca = [r for r in read_csv(out / "table.csv") if r["method_name"] == "ca"]
+    by_protocol = {protocol_of(r): r for r in ca}
+    assert len(ca) == 2 and set(by_protocol) == {("4", "3", "4"), SHORT_PROTOCOL}
+    # each row is the mean of its own protocol's runs only
+    assert float(by_protocol[SHORT_PROTOCOL]["mean_return"]) == pytest.approx(SHORT.mean() - 5.0)
+    assert float(by_protocol[("4", "3", "4")]["mean_return"]) == pytest.approx(-2.5)
+    assert by_protocol[SHORT_PROTOCOL]["runs"].count("ca_short_") == 2
+    header = built.table.splitlines()[built.table.splitlines().index("## Mean return") + 2]
+    assert header.startswith("| method | protocol |")
+    assert "| 2 x 2 x 8 |" in built.table and "| 4 x 3 x 4 |" in built.table
+    for name in ("multiseed", "continual"):
+        assert "| env | method | protocol | n |" in (out / f"{name}.md").read_text()
+
+
+def test_a_row_across_environments_is_split_by_protocol(tmp_path):
+    runs = tmp_path / "runs"
+    make_run(runs, "ca_goal")
+    make_run(runs, "ca_puddle", env="navigation/puddle", returns=SHORT, episodes=8)
+    out, built = report(tmp_path)
+    ca_rows = [[c.strip() for c in line.strip("|").split("|")]
+               for line in built.table.splitlines() if line.startswith("| ca |")]  # fmt: skip
+    short_row, long_row = ca_rows[:2]  # the mean-return table's, fewer periods first
+    # method, protocol, Type I, paper, Type II, paper: each row holds its protocol's cells only
+    assert long_row[1] == "4 x 3 x 4" and long_row[2].startswith("-3.00") and long_row[4] == ""
+    assert short_row[1] == "2 x 2 x 8" and short_row[2] == "" and short_row[4] != ""
+    rows = {r["env"]: protocol_of(r) for r in read_csv(out / "table.csv")}
+    assert rows == {"navigation/goal": ("4", "3", "4"), "navigation/puddle": SHORT_PROTOCOL}
+
+
+def test_runs_of_different_protocols_are_refused_as_one_row(tmp_path):
+    paper = make_run(tmp_path, "paper", returns=np.zeros((50, 100)), episodes=16)
+    quick = make_run(tmp_path, "quick", seed=1, returns=np.zeros((10, 10)), episodes=16)
+    runs = (load_run(paper), load_run(quick))
+    assert run_protocol(runs[0]) == Protocol(50, 100, 16)
+    with pytest.raises(ConfigError, match="runs of different protocols cannot be pooled") as err:
+        RunGroup(label="ca", method="ca", env="navigation/goal", runs=runs)
+    message = str(err.value)
+    assert err.value.key == "runs" and "ca on navigation/goal" in message
+    assert f"{paper} (50 periods x 100 iterations x 16 episodes)" in message
+    assert f"{quick} (10 periods x 10 iterations x 16 episodes)" in message
+    with pytest.raises(ConfigError, match="cannot be pooled"):
+        pooled_protocol(runs)
+    assert pooled_protocol(runs[:1]) == Protocol(50, 100, 16)
+
+
+def test_the_protocol_falls_back_to_the_configuration(tmp_path):
+    run_dir = make_run(tmp_path, "old")
+    summary = json.loads((run_dir / "summary.json").read_text())
+    del summary["num_periods"], summary["episodes"]
+    (run_dir / "summary.json").write_text(json.dumps(summary))
+    # config.yaml: train.episodes 4, schedule.num_periods null (T from a tasks file: unknown)
+    assert run_protocol(load_run(run_dir)) == Protocol(None, 3, 4)
+    assert Protocol(None, 3, 4).short() == "? x 3 x 4"

@@ -12,10 +12,12 @@ time-to-threshold bars, and LLIRL's cluster maps. The same pieces work from Pyth
     >>> settings.bootstrap
     1000
 
-Modules: :mod:`~llirl.report.runs` (reading runs), :mod:`~llirl.report.groups` (rows and their
-labels), :mod:`~llirl.report.stats` (standard errors, bootstrap), :mod:`~llirl.report.metrics`
-(per-row numbers), :mod:`~llirl.report.tables`, :mod:`~llirl.report.figures`,
-:mod:`~llirl.report.paper` (the published numbers) and :mod:`~llirl.report.build`.
+Modules: :mod:`~llirl.report.runs` (reading runs), :mod:`~llirl.report.protocol` (each run's
+protocol: T, iterations, episodes; runs of different ones are never pooled),
+:mod:`~llirl.report.groups` (rows and their labels), :mod:`~llirl.report.stats` (standard
+errors, bootstrap), :mod:`~llirl.report.metrics` (per-row numbers), :mod:`~llirl.report.tables`,
+:mod:`~llirl.report.figures`, :mod:`~llirl.report.paper` (the published numbers) and
+:mod:`~llirl.report.build`.
 """
 
 from typing import TYPE_CHECKING

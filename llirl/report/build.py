@@ -173,40 +173,55 @@ def _cluster_maps(out: Path, groups: Sequence[RunGroup], settings: ReportSetting
     return files
 
 
+def _row_tables(
+    out: Path, name: str, rows: Sequence[dict[str, Any]], stat_columns: Sequence[str]
+) -> list[Path]:
+    """``<name>.md`` and ``.csv`` of rows named by :func:`multiseed.row_names`: the Markdown
+    with one ``protocol`` column, the CSV with the protocol's columns and ``n`` on every row."""
+    md_columns = [*multiseed.ROW_MARKDOWN_COLUMNS, *stat_columns]
+    csv_columns = [*multiseed.ROW_COLUMNS, *stat_columns]
+    return [
+        write_text(out / f"{name}.md", multiseed.markdown(rows, md_columns, left=3)),
+        write_text(out / f"{name}.csv", csv_text(rows, csv_columns)),
+    ]
+
+
+def _multiseed_files(
+    out: Path, groups: Sequence[RunGroup], settings: ReportSettings, colors: dict[str, Any]
+) -> list[Path]:
+    """IQM and mean with intervals, P(LLIRL > baseline) and performance profiles of the rows
+    with two or more seeds (or a note on what to install)."""
+    if not multiseed.rliable_available():
+        note = f"The multi-seed statistics need rliable: {multiseed.INSTALL_HINT}\n"
+        return [write_text(out / "multiseed.md", note)]
+    rows = multiseed.multiseed_rows(
+        groups, reps=settings.bootstrap, seed=settings.seed, confidence=settings.confidence,
+        reference="llirl",
+    )  # fmt: skip
+    named = {*multiseed.ROW_COLUMNS, *multiseed.ROW_MARKDOWN_COLUMNS}
+    files = _row_tables(out, "multiseed", rows, [c for c in (rows[0] if rows else {})
+                                                  if c not in named])  # fmt: skip
+    for env in dict.fromkeys(g.env for g in groups):
+        scores = {g.label: multiseed.score_matrix(g) for g in groups
+                  if g.env == env and len(g.runs) >= 2}  # fmt: skip
+        if scores:
+            fig = multiseed.profile_figure(scores, colors, env)
+            files += save_figure(fig, out / f"profiles_{slug(env)}", settings.formats)
+    return files
+
+
 def _multiseed(
     out: Path, groups: Sequence[RunGroup], settings: ReportSettings, colors: dict[str, Any]
 ) -> list[Path]:
-    """Across seeds (rows with two or more): IQM and mean with intervals, P(LLIRL > baseline),
-    performance profiles; and the continual metrics and evaluation heatmaps of every row with
-    evaluations or task labels."""
+    """Across seeds (rows with two or more): :func:`_multiseed_files`; and the continual
+    metrics and evaluation heatmaps of every row with evaluations or task labels."""
     files: list[Path] = []
     if any(len(g.runs) >= 2 for g in groups):
-        if multiseed.rliable_available():
-            rows = multiseed.multiseed_rows(
-                groups,
-                reps=settings.bootstrap,
-                seed=settings.seed,
-                confidence=settings.confidence,
-                reference="llirl",
-            )
-            columns = list(rows[0]) if rows else ["env", "method"]
-            files.append(write_text(out / "multiseed.md", multiseed.markdown(rows, columns)))
-            files.append(write_text(out / "multiseed.csv", csv_text(rows)))
-            for env in dict.fromkeys(g.env for g in groups):
-                scores = {g.label: multiseed.score_matrix(g) for g in groups
-                          if g.env == env and len(g.runs) >= 2}  # fmt: skip
-                if scores:
-                    fig = multiseed.profile_figure(scores, colors, env)
-                    files += save_figure(fig, out / f"profiles_{slug(env)}", settings.formats)
-        else:
-            note = f"The multi-seed statistics need rliable: {multiseed.INSTALL_HINT}\n"
-            files.append(write_text(out / "multiseed.md", note))
+        files += _multiseed_files(out, groups, settings, colors)
     continual = [g for g in groups if any(r.evals is not None or r.labels for r in g.runs)]
     if continual:
         rows = [multiseed.continual_row(g) for g in continual]
-        columns = ["env", "method", "seeds", *multiseed.CONTINUAL_COLUMNS]
-        files.append(write_text(out / "continual.md", multiseed.markdown(rows, columns)))
-        files.append(write_text(out / "continual.csv", csv_text(rows, columns)))
+        files += _row_tables(out, "continual", rows, multiseed.CONTINUAL_COLUMNS)
         for g in continual:
             fig = multiseed.eval_heatmap(g)
             if fig is not None:

@@ -4,7 +4,9 @@ Runs of one method that differ in a setting (``method.zeta``, ``train.iterations
 different experiments, not seeds of one, so they get different rows, each labelled by the
 settings in which it differs (``llirl (zeta=0.5)``). The settings come from each run's
 ``config.yaml``, plus the sizes ``summary.json`` records, so that runs without a saved
-configuration still separate by T and iterations.
+configuration still separate by T and iterations. A row is keyed by its protocol too
+(:mod:`llirl.report.protocol`), and a group refuses, when it is made, runs of different
+protocols: no statistic of the report can pool them.
 """
 
 from __future__ import annotations
@@ -14,10 +16,11 @@ import logging
 import re
 from collections import defaultdict
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from llirl.report.paper import env_sort_key, method_sort_key
+from llirl.report.protocol import PROTOCOL_SETTINGS, Protocol, pooled_protocol, run_protocol
 from llirl.report.runs import Run
 
 log = logging.getLogger(__name__)
@@ -30,9 +33,13 @@ IGNORED_SETTINGS: tuple[str, ...] = (
 )  # fmt: skip
 
 #: Sizes taken from ``summary.json``, which records what the run did even when ``config.yaml``
-#: says ``null`` (T from a tasks file) or is absent.
-SUMMARY_SETTINGS: dict[str, str] = {
-    "schedule.num_periods": "num_periods",
+#: says ``null`` (T from a tasks file) or is absent: the protocol's.
+SUMMARY_SETTINGS: dict[str, str] = PROTOCOL_SETTINGS
+
+#: How the protocol's settings read in a row's label (``ca (T=10, iterations=10)``): short, so
+#: that labels fit a figure's legend, and T as the paper writes it.
+PROTOCOL_LABELS: dict[str, str] = {
+    "schedule.num_periods": "T",
     "train.iterations": "iterations",
     "train.episodes": "episodes",
 }
@@ -40,23 +47,38 @@ SUMMARY_SETTINGS: dict[str, str] = {
 
 @dataclass(frozen=True)
 class RunGroup:
-    """The runs of one row and column: one method variant on one environment, sorted by seed.
+    """The runs of one row and column: one method variant on one environment and protocol,
+    sorted by seed.
 
     Args:
         label: the row's name (the method, plus the settings it differs in).
         method: ``method.name`` of the runs.
         env: the environment's name.
         runs: the runs, one per seed.
+
+    Raises:
+        ProtocolMismatch: the runs were made with different protocols (every statistic of the
+            report pools a group's runs, so a group is the place to refuse them).
     """
 
     label: str
     method: str
     env: str
     runs: tuple[Run, ...]
+    #: the protocol all the runs share
+    protocol: Protocol = field(init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "protocol", pooled_protocol(self.runs))
 
     @property
     def seeds(self) -> list[int]:
         return [r.seed for r in self.runs]
+
+    @property
+    def n(self) -> int:
+        """The number of runs (seeds) the row pools."""
+        return len(self.runs)
 
 
 def _ignored(key: str) -> bool:
@@ -101,7 +123,13 @@ def _varying_keys(runs: Sequence[Run]) -> list[str]:
         for key in keys:
             if len({_hashable(s.get(key)) for s in settings}) > 1:
                 varying.add(key)
-    return sorted(varying)
+    return sorted(varying, key=_label_order)
+
+
+def _label_order(key: str) -> tuple[int, str]:
+    """The method's settings first (alphabetically), then the protocol's, in its own order."""
+    protocol = list(PROTOCOL_LABELS)
+    return (1 + protocol.index(key), "") if key in protocol else (0, key)
 
 
 def _format_value(value: Any) -> str:
@@ -113,7 +141,7 @@ def _format_value(value: Any) -> str:
 
 
 def _short_key(key: str) -> str:
-    return key.removeprefix("method.")
+    return PROTOCOL_LABELS.get(key, key.removeprefix("method."))
 
 
 def variant_label(run: Run, keys: Sequence[str]) -> str:
@@ -134,19 +162,22 @@ def group_runs(runs: Iterable[Run]) -> list[RunGroup]:
     by_method: dict[str, list[Run]] = defaultdict(list)
     for run in runs:
         by_method[run.method].append(run)
-    cells: dict[tuple[str, str, str], list[Run]] = defaultdict(list)
+    # The protocol is part of the key: runs of different protocols are never one row. (Within
+    # an environment they differ in a setting, so their labels differ too.)
+    cells: dict[tuple[str, str, str, Protocol], list[Run]] = defaultdict(list)
     for method, method_runs in by_method.items():
         keys = _varying_keys(method_runs)
         for run in method_runs:
-            cells[(run.env, method, variant_label(run, keys))].append(run)
+            cells[(run.env, method, variant_label(run, keys), run_protocol(run))].append(run)
     groups = []
-    for (env, method, label), cell in cells.items():
+    for (env, method, label, _), cell in cells.items():
         cell.sort(key=lambda r: (r.seed, str(r.path)))
         seeds = [r.seed for r in cell]
         if len(set(seeds)) < len(seeds):
             log.warning("%s on %s has several runs with the same seed: %s", label, env, seeds)
         groups.append(RunGroup(label=label, method=method, env=env, runs=tuple(cell)))
-    groups.sort(key=lambda g: (env_sort_key(g.env), method_sort_key(g.method), g.label))
+    groups.sort(key=lambda g: (env_sort_key(g.env), method_sort_key(g.method), g.label,
+                               g.protocol.sort_key()))  # fmt: skip
     return groups
 
 

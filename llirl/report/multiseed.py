@@ -11,6 +11,10 @@ this section says what to install.
 
 The continual-metrics table averages each run's :mod:`llirl.report.continual` metrics over
 seeds (mean and standard error).
+
+A row is a :class:`~llirl.report.groups.RunGroup`, whose runs share one protocol (it refuses
+others); every row names it (``num_periods``, ``iterations``, ``episodes``) with its number of
+seeds ``n``, and LLIRL is compared only with rows of its own protocol.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ import numpy as np
 from llirl.report.continual import ContinualMetrics, continual_metrics
 from llirl.report.groups import RunGroup
 from llirl.report.paper import paper_return
+from llirl.report.protocol import PROTOCOL_COLUMNS, protocol_cells
 from llirl.report.runs import Run
 
 INSTALL_HINT = "pip install -e '.[stats]'"
@@ -56,7 +61,8 @@ def rliable_available() -> bool:
 
 
 def score_matrix(group: RunGroup) -> np.ndarray:
-    """``[runs, periods]``: each run's per-period mean return over the periods all runs finished."""
+    """``[runs, periods]``: each run's per-period mean return over the periods all runs finished
+    (runs of one protocol: the group has refused others)."""
     periods = min(run.num_periods for run in group.runs)
     return np.stack([run.returns[:periods].mean(axis=1) for run in group.runs])
 
@@ -149,6 +155,22 @@ def _mean_se(values: Sequence[float | None]) -> str:
 
 CONTINUAL_COLUMNS = ("forgetting", "backward", "forward", "revisit gain", "ARI", "NMI", "purity",
                      "clusters / tasks")  # fmt: skip
+#: The columns that name a row of ``multiseed`` and ``continual``: in the CSV files the
+#: protocol's own columns, in the Markdown tables one ``protocol`` column.
+ROW_COLUMNS: tuple[str, ...] = ("env", "method", *PROTOCOL_COLUMNS, "seeds")
+ROW_MARKDOWN_COLUMNS: tuple[str, ...] = ("env", "method", "protocol", "n")
+
+
+def row_names(group: RunGroup) -> dict[str, Any]:
+    """What names a row: env, method label, protocol (its columns and its short form), ``n``
+    and the seeds."""
+    return {
+        "env": group.env,
+        "method": group.label,
+        **protocol_cells(group.protocol, group.n),
+        "protocol": group.protocol.short(),
+        "seeds": ";".join(map(str, group.seeds)),
+    }
 
 
 def continual_row(group: RunGroup) -> dict[str, Any]:
@@ -156,9 +178,7 @@ def continual_row(group: RunGroup) -> dict[str, Any]:
     metrics = [run_metrics(run) for run in group.runs]
     clusters = [m.clusters for m in metrics if m.clusters is not None]
     return {
-        "env": group.env,
-        "method": group.label,
-        "seeds": len(group.runs),
+        **row_names(group),
         "forgetting": _mean_se([m.forgetting for m in metrics]),
         "backward": _mean_se([m.backward_transfer for m in metrics]),
         "forward": _mean_se([m.forward_transfer for m in metrics]),
@@ -170,12 +190,26 @@ def continual_row(group: RunGroup) -> dict[str, Any]:
     }
 
 
+def _suffix(group: RunGroup) -> str:
+    """The settings part of a row's label (``" (x=1)"`` of ``"ca (x=1)"``)."""
+    return group.label[len(group.method) :] if group.label.startswith(group.method) else ""
+
+
+def _reference_row(group: RunGroup, rows: Sequence[RunGroup], reference: str) -> str | None:
+    """The label of the reference row to compare ``group`` with: the same other settings
+    (``"llirl (x=1)"`` for ``"ca (x=1)"``) and the same protocol, or ``None``."""
+    label = reference + _suffix(group)
+    match = [g for g in rows if g.label == label and g.protocol == group.protocol]
+    return label if match and label != group.label else None
+
+
 def multiseed_rows(
     groups: Sequence[RunGroup], *, reps: int, seed: int, confidence: float, reference: str
 ) -> list[dict[str, Any]]:
-    """One row per method and env with at least two seeds: IQM and mean with intervals,
-    ``P(reference > row)`` against the reference row with the same other settings, and the
-    paper's number (rows that differ from the defaults in other settings have none)."""
+    """One row per method, env and protocol with at least two seeds: IQM and mean with
+    intervals, ``P(reference > row)`` against the reference row with the same other settings
+    and protocol, and the paper's number (rows that differ from the defaults in other settings
+    have none)."""
     rows: list[dict[str, Any]] = []
     for env in dict.fromkeys(g.env for g in groups):
         multi = [g for g in groups if g.env == env and len(g.runs) >= 2]
@@ -183,19 +217,16 @@ def multiseed_rows(
             continue
         scores = {g.label: score_matrix(g) for g in multi}
         stats = aggregates(scores, reps=reps, seed=seed, confidence=confidence)
-        labels = {g.label for g in multi}
         for g in multi:
-            # the reference row with the same other settings ("llirl (x=1)" for "ca (x=1)")
-            suffix = g.label[len(g.method) :] if g.label.startswith(g.method) else ""
-            ref = reference + suffix if reference + suffix in labels else None
+            ref = _reference_row(g, multi, reference)
             p_better = "—"
-            if ref is not None and g.label != ref:
+            if ref is not None:
                 p = improvement(scores[ref], scores[g.label], reps=reps, seed=seed,
                                 confidence=confidence)  # fmt: skip
                 p_better = p.text()
-            paper = None if suffix else paper_return(g.method, env)  # rows of other settings
+            paper = None if _suffix(g) else paper_return(g.method, env)  # rows of other settings
             rows.append({
-                "env": env, "method": g.label, "seeds": len(g.runs),
+                **row_names(g),
                 "IQM [95% CI]": stats[g.label]["iqm"].text(),
                 "mean [95% CI]": stats[g.label]["mean"].text(),
                 f"P({reference} > row)": p_better,
@@ -207,6 +238,8 @@ def multiseed_rows(
 __all__ = [
     "CONTINUAL_COLUMNS",
     "INSTALL_HINT",
+    "ROW_COLUMNS",
+    "ROW_MARKDOWN_COLUMNS",
     "Interval",
     "aggregates",
     "continual_row",
@@ -214,14 +247,16 @@ __all__ = [
     "multiseed_rows",
     "profiles",
     "rliable_available",
+    "row_names",
     "run_metrics",
     "score_matrix",
 ]
 
 
-def markdown(rows: Sequence[dict[str, Any]], columns: Sequence[str]) -> str:
-    """A Markdown table of ``rows`` (names left-aligned, numbers right)."""
-    lines = [list(columns), ["---", "---"] + ["---:"] * (len(columns) - 2)]
+def markdown(rows: Sequence[dict[str, Any]], columns: Sequence[str], left: int = 2) -> str:
+    """A Markdown table of ``rows`` (the first ``left`` columns, names, left-aligned; numbers
+    right)."""
+    lines = [list(columns), ["---"] * left + ["---:"] * (len(columns) - left)]
     lines += [[str(row.get(c, "")) for c in columns] for row in rows]
     return "\n".join("| " + " | ".join(cells) + " |" for cells in lines) + "\n"
 

@@ -2,9 +2,15 @@
 
 ``table.md`` is laid out like the paper's Tables 2 and 4 (methods as rows, environments as
 columns, the published number beside each cell) followed by jumpstart / final return and
-time-to-threshold tables; ``table.csv`` holds the same numbers in long form, one line per method
-and environment, so that it loads into any data-frame library without reshaping.
+time-to-threshold tables; ``table.csv`` holds the same numbers in long form, one line per method,
+environment and protocol, so that it loads into any data-frame library without reshaping.
 ``clusters.md`` / ``clusters.csv`` correspond to the paper's Table 3.
+
+Every row says how its runs were made: the CSV files carry ``num_periods``, ``iterations``,
+``episodes`` and ``n`` (seeds) on every line. In the Markdown tables a row holds the cells of one
+protocol; when a table's rows differ in protocol, a ``protocol`` column names each row's (a
+method run with one protocol on one environment and another elsewhere is two rows), else one
+caption line names the protocol of every cell.
 """
 
 from __future__ import annotations
@@ -15,15 +21,16 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from llirl.report.groups import ordered_labels
 from llirl.report.metrics import EnvResults, GroupStats
 from llirl.report.paper import (
     AUTHOR_OUTPUTS,
     env_title,
+    method_sort_key,
     paper_num_clusters,
     paper_return,
     paper_table_name,
 )
+from llirl.report.protocol import PROTOCOL_COLUMNS, SHORT_MEANING, Protocol, protocol_cells
 from llirl.report.stats import Estimate
 
 CITATION = "Wang, Chen and Dong (2021)"
@@ -50,8 +57,35 @@ def _all_stats(results: Sequence[EnvResults]) -> list[GroupStats]:
     return [s for r in results for s in r.stats]
 
 
-def _labels(results: Sequence[EnvResults]) -> list[str]:
-    return ordered_labels(s.group for s in _all_stats(results))
+#: A row of a methods x environments table: its label and the protocol of its cells.
+RowKey = tuple[str, Protocol]
+
+
+def _row_keys(results: Sequence[EnvResults]) -> list[RowKey]:
+    """The rows of a wide table in the paper's method order: one per label and protocol, so
+    that a row never mixes protocols across its environments."""
+    seen: dict[RowKey, tuple[tuple[int, str], str, tuple[int, int, int]]] = {}
+    for s in _all_stats(results):
+        g = s.group
+        seen.setdefault((g.label, g.protocol),
+                        (method_sort_key(g.method), g.label, g.protocol.sort_key()))  # fmt: skip
+    return sorted(seen, key=lambda key: seen[key])
+
+
+def _protocols(results: Sequence[EnvResults]) -> list[Protocol]:
+    return sorted({s.group.protocol for s in _all_stats(results)}, key=Protocol.sort_key)
+
+
+def _protocol_note(results: Sequence[EnvResults]) -> str:
+    """The caption that says how the runs of the tables below it were made."""
+    protocols = _protocols(results)
+    if len(protocols) == 1:
+        return f"Protocol of every cell: {protocols[0].text()} per iteration."
+    return (
+        f"The runs differ in protocol ({SHORT_MEANING}): the `protocol` column says which each "
+        "row's cells were made with; runs of different protocols are never pooled, so a method "
+        "run with several is a row per protocol."
+    )
 
 
 def _seed_note(results: Sequence[EnvResults]) -> str:
@@ -86,23 +120,33 @@ def _varied_seeds(results: Sequence[EnvResults]) -> bool:
     return len({tuple(s.group.seeds) for s in _all_stats(results)}) > 1
 
 
+def _row_stats(result: EnvResults, key: RowKey) -> GroupStats | None:
+    """The cell of row ``key`` on one environment: ``None`` where the row's method was not run
+    there with the row's protocol."""
+    label, protocol = key
+    stats = result.row(label)
+    return stats if stats is not None and stats.group.protocol == protocol else None
+
+
 def _wide_table(
     results: Sequence[EnvResults],
     columns: Sequence[tuple[str, Callable[[EnvResults, GroupStats | None, str], str]]],
 ) -> str:
     """A methods x environments table with ``columns`` (heading, cell) under each environment;
-    ``{env}`` in a heading stands for the environment's title."""
-    header = ["method"]
+    ``{env}`` in a heading stands for the environment's title. With more than one protocol a
+    ``protocol`` column names each row's."""
+    mixed = len(_protocols(results)) > 1
+    header = ["method", *(["protocol"] if mixed else [])]
     for r in results:
         header += [name.format(env=env_title(r.env)) for name, _ in columns]
     rows = []
-    for label in _labels(results):
-        row = [label]
+    for key in _row_keys(results):
+        row = [key[0], *([key[1].short()] if mixed else [])]
         for r in results:
-            stats = r.row(label)
-            row += [cell(r, stats, label) for _, cell in columns]
+            stats = _row_stats(r, key)
+            row += [cell(r, stats, key[0]) for _, cell in columns]
         rows.append(row)
-    return _markdown(header, rows)
+    return _markdown(header, rows, left=2 if mixed else 1)
 
 
 def _mean_return_table(results: Sequence[EnvResults]) -> str:
@@ -133,7 +177,7 @@ def _time_table(results: Sequence[EnvResults]) -> str:
     mark = _varied_seeds(results)
 
     def time(r: EnvResults, s: GroupStats | None, label: str) -> str:
-        return _cell(r.time_to_threshold.get(label), mark, digits=1)
+        return _cell(r.time_to_threshold[label] if s else None, mark, digits=1)
 
     return _wide_table(results, [("{env}", time)])
 
@@ -175,6 +219,7 @@ _JUMPSTART_NOTE = (
 def results_markdown(results: Sequence[EnvResults]) -> str:
     """``table.md``: mean return beside the paper's, jumpstart and final, time to threshold."""
     sections = [
+        _protocol_note(results),
         "## Mean return",
         _mean_return_table(results),
         f"{_RETURN_NOTE} {_seed_note(results)} {_paper_note(results)}",
@@ -192,8 +237,12 @@ def _seeds_text(stats: GroupStats) -> str:
     return ";".join(map(str, stats.group.seeds))
 
 
+def _protocol_cells(stats: GroupStats) -> dict[str, int | None]:
+    return protocol_cells(stats.group.protocol, stats.group.n)
+
+
 def results_rows(results: Sequence[EnvResults]) -> list[dict[str, Any]]:
-    """``table.csv``: one row per method variant and environment."""
+    """``table.csv``: one row per method variant, environment and protocol."""
     rows = []
     for r in results:
         for s in r.stats:
@@ -203,6 +252,7 @@ def results_rows(results: Sequence[EnvResults]) -> list[dict[str, Any]]:
                     "method": s.group.label,
                     "method_name": s.group.method,
                     "env": r.env,
+                    **_protocol_cells(s),
                     "seeds": _seeds_text(s),
                     "se_over": s.mean_return.over,
                     "mean_return": s.mean_return.value,
@@ -245,15 +295,18 @@ def _clusters_text(stats: GroupStats) -> str:
 
 def clusters_markdown(results: Sequence[EnvResults]) -> str:
     """``clusters.md``: the number of clusters each run ended with, and its mean return."""
-    header = ["method", "environment", "seeds", "clusters L", "mean return", "paper L"]
+    header = ["method", "environment", "protocol", "n", "seeds", "clusters L", "mean return",
+              "paper L"]  # fmt: skip
     rows = [
-        [s.group.label, env_title(r.env), ", ".join(map(str, s.group.seeds)), _clusters_text(s),
-         _pm(s.mean_return), str(paper_num_clusters(r.env) or "")]
+        [s.group.label, env_title(r.env), s.group.protocol.short(), str(s.group.n),
+         ", ".join(map(str, s.group.seeds)), _clusters_text(s), _pm(s.mean_return),
+         str(paper_num_clusters(r.env) or "")]
         for r, s, _ in _cluster_stats(results)
     ]  # fmt: skip
     if not rows:
         return "## Clusters\n\nNo run with clusters (LLIRL) or CA in the report.\n"
     note = (
+        f"protocol: {SHORT_MEANING}; n: the seeds of the row. "
         "Clusters L: `num_clusters` of `summary.json` at the end of the run (mean over seeds, "
         "then each seed's). CA keeps one policy throughout: the paper's L = 1 row of Table 3. "
         f"Mean return ± as in `table.md`. paper L: the clusters LLIRL found in {CITATION} "
@@ -264,8 +317,8 @@ def clusters_markdown(results: Sequence[EnvResults]) -> str:
 
 #: The columns of ``clusters.csv`` (written even when no row has clusters).
 CLUSTERS_COLUMNS: tuple[str, ...] = (
-    "method", "method_name", "env", "seeds", "num_clusters", "num_clusters_per_seed",
-    "mean_return", "se_return", "se_over", "paper_num_clusters",
+    "method", "method_name", "env", *PROTOCOL_COLUMNS, "seeds", "num_clusters",
+    "num_clusters_per_seed", "mean_return", "se_return", "se_over", "paper_num_clusters",
 )  # fmt: skip
 
 
@@ -276,6 +329,7 @@ def clusters_rows(results: Sequence[EnvResults]) -> list[dict[str, Any]]:
             "method": s.group.label,
             "method_name": s.group.method,
             "env": r.env,
+            **_protocol_cells(s),
             "seeds": _seeds_text(s),
             "num_clusters": mean,
             "num_clusters_per_seed": ";".join(map(str, s.num_clusters or [1])),
