@@ -204,6 +204,9 @@ class ConjugateEnvMixture(nn.Module):
         self.register_buffer("evidence", torch.zeros(0, dtype=f64))
         # each cluster's posterior-mean noise std (normalised units, mean over outputs)
         self.register_buffer("noise", torch.zeros(0, dtype=f64))
+        # each cluster's posterior-mean weights and noise variance (the per-step series of "ess")
+        self.register_buffer("fit_mean", torch.zeros(0, f, d, dtype=f64))
+        self.register_buffer("fit_variance", torch.zeros(0, d, dtype=f64))
         self.to(self.device)
 
     @property
@@ -357,6 +360,20 @@ class ConjugateEnvMixture(nn.Module):
         episodes_seen = 1 if episodes is None else int(torch.unique(episodes).numel())
         return episodes_seen / num_samples
 
+    def _plug_in(
+        self, count: torch.Tensor, gram: torch.Tensor, cross: torch.Tensor, square: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The posterior-mean weights ``[..., F, D]`` and noise variance ``[..., D]`` of
+        statistics batched over leading dimensions."""
+        eye = torch.eye(gram.shape[-1], dtype=gram.dtype, device=gram.device)
+        chol, info = torch.linalg.cholesky_ex(gram + self.prior_precision * eye)
+        if bool((info != 0).any()):
+            raise NumericalError("environment-model precision (not positive definite)")
+        mean = torch.cholesky_solve(cross, chol)
+        b0 = self.min_sigma**2
+        b_n = (b0 + 0.5 * (square - (cross * mean).sum(-2))).clamp_min(b0 * 1e-6)
+        return mean, b_n / (1.0 + 0.5 * count).unsqueeze(-1)
+
     def _per_sample(
         self,
         phi: torch.Tensor,
@@ -364,22 +381,13 @@ class ConjugateEnvMixture(nn.Module):
         stats: tuple[torch.Tensor, ...],
         weight: torch.Tensor | None,
     ) -> torch.Tensor:
-        """``[L + 1, N]``: each sample's log density under each cluster's posterior and under
-        the period's own (the new cluster after this data), Gaussian with the posterior-mean
-        weights and noise. Only their correlation along the trajectories is used."""
-        n, gram, cross, square = stats
-        count = torch.cat([self.count, n.view(1)])
-        grams = torch.cat([self.gram, gram.unsqueeze(0)])
-        crosses = torch.cat([self.cross, cross.unsqueeze(0)])
-        squares = torch.cat([self.square, square.unsqueeze(0)])
-        eye = torch.eye(grams.shape[-1], dtype=grams.dtype, device=grams.device)
-        chol, info = torch.linalg.cholesky_ex(grams + self.prior_precision * eye)
-        if bool((info != 0).any()):
-            raise NumericalError("environment-model precision (not positive definite)")
-        mean = torch.cholesky_solve(crosses, chol)  # [L + 1, F, D]
-        b0 = self.min_sigma**2
-        b_n = (b0 + 0.5 * (squares - (crosses * mean).sum(-2))).clamp_min(b0 * 1e-6)
-        variance = (b_n / (1.0 + 0.5 * count).unsqueeze(-1)).unsqueeze(1)  # [L + 1, 1, D]
+        """``[L + 1, N]``: each sample's log density under each cluster's posterior (kept with
+        its statistics) and under the period's own (the new cluster after this data), Gaussian
+        with the posterior-mean weights and noise. Only their correlation along the
+        trajectories is used."""
+        own_mean, own_variance = self._plug_in(*stats)
+        mean = torch.cat([self.fit_mean, own_mean.unsqueeze(0)])  # [L + 1, F, D]
+        variance = torch.cat([self.fit_variance, own_variance.unsqueeze(0)]).unsqueeze(1)
         error = yn.unsqueeze(0) - torch.einsum("nf,lfd->lnd", phi, mean)
         squared = error.pow(2) if weight is None else error.pow(2) * weight.view(1, -1, 1)
         return -0.5 * (squared / variance + torch.log(variance)).sum(-1)
@@ -563,6 +571,12 @@ class ConjugateEnvMixture(nn.Module):
         self.square = torch.cat([self.square, self.square.new_zeros(1, self.out_dim)])
         self.evidence = torch.cat([self.evidence, self.evidence.new_zeros(1)])
         self.noise = torch.cat([self.noise, self.noise.new_zeros(1)])
+        self.fit_mean = torch.cat(
+            [self.fit_mean, self.fit_mean.new_zeros(1, *self.fit_mean.shape[1:])]
+        )
+        self.fit_variance = torch.cat(
+            [self.fit_variance, self.fit_variance.new_ones(1, self.out_dim)]
+        )
 
     def _m_step(self, stats: tuple[torch.Tensor, ...], posterior: torch.Tensor) -> None:
         """The period's statistics, weighted by the posterior, join every cluster's (clusters
@@ -580,10 +594,15 @@ class ConjugateEnvMixture(nn.Module):
             with_noise=True,
         )  # fmt: skip
         self.evidence[active], self.noise[active] = evidence, noise
+        self.fit_mean[active], self.fit_variance[active] = self._plug_in(
+            self.count[active], self.gram[active], self.cross[active], self.square[active]
+        )
 
     # ------------------------------------------------------------------------------ state
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
-        for name in ("count", "gram", "cross", "square", "evidence", "noise"):  # sized by L
+        sized_by_clusters = ("count", "gram", "cross", "square", "evidence", "noise",
+                             "fit_mean", "fit_variance")  # fmt: skip
+        for name in sized_by_clusters:
             if prefix + name in state_dict:
                 setattr(self, name, state_dict[prefix + name].clone())
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
