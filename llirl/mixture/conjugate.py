@@ -152,6 +152,8 @@ class ConjugateEnvMixture(nn.Module):
     square: torch.Tensor
     evidence: torch.Tensor
     noise: torch.Tensor
+    fit_mean: torch.Tensor
+    fit_variance: torch.Tensor
 
     def __init__(
         self,
