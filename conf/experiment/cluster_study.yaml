@@ -5,12 +5,12 @@
 #   python -m pipelines.lifelong -m +experiment=cluster_study
 # Runs land in multirun/cluster_study/<date>_<time>/zeta_<zeta>/seed_<seed>/.
 #
-# With the default likelihood (the conjugate models' evidence counted per episode) zeta acts as
+# With the default likelihood (the conjugate models' evidence in effective samples) zeta acts as
 # the concentration of the CRP: the number of clusters grows with it, zeta = 0 is CA. Clusters
 # measured on seed 0 with this preset's settings and train.iterations=1 (with uniform
 # exploration the clusters do not depend on the policy):
-# zeta  0  1e-80..1e-35  1e-30  1e-25  1e-24  1e-23  3e-23  5e-23  1e-22  1e-21  1e-20  1e-9
-# L     1       1            2      3      4      5      6      -      8      9     11    31
+# zeta  0  1e-300  1e-200..1e-100  1e-90  1e-80..1e-65  1e-60  1e-55  1e-50  1e-40  1e-30  1e-20  1e-9
+# L     1     1          2            3         4          5      6      7     15     20     36    40
 defaults:
   - override /env: navigation/goal
   - override /method: llirl
@@ -26,7 +26,7 @@ progress: false               # sweeps run unattended: summary.json and the logg
 hydra:
   sweeper:
     params:
-      method.zeta: 0,1e-30,1e-25,1e-24,1e-23,3e-23  # L = 1, 2, 3, 4, 5, 6 on seed 0
+      method.zeta: 0,1e-100,1e-90,1e-80,1e-60,1e-55  # L = 1, 2, 3, 4, 5, 6 on seed 0
   sweep:
     dir: multirun/${hydra.runtime.choices.experiment}/${now:%Y-%m-%d_%H-%M-%S}
     subdir: zeta_${method.zeta}/seed_${seed}  # sweeping more keys? add them here
