@@ -53,14 +53,22 @@ class MissingKeyError(KeyError):
         who: the piece that reads them.
         missing: the missing keys, as written (``"action"``, ``("next", "reward")``).
         present: the keys the batch has.
+
+    Keyword Args:
+        any_of: the piece needs one of ``missing``, not all of them; the message says so, so
+            that nobody adds both where either suffices. Defaults to ``False``.
     """
 
-    def __init__(self, who: str, missing: list[str], present: list[str]) -> None:
+    def __init__(
+        self, who: str, missing: list[str], present: list[str], *, any_of: bool = False
+    ) -> None:
         self.who, self.missing = who, missing
-        self.message = (
-            f"{who} needs the batch entries {', '.join(missing)}; the batch has "
-            f"{', '.join(present) or 'none'}"
+        needs = (
+            f"one of the batch entries {' or '.join(missing)} (either suffices)"
+            if any_of
+            else f"the batch entries {', '.join(missing)}"
         )
+        self.message = f"{who} needs {needs}; the batch has {', '.join(present) or 'none'}"
         super().__init__(self.message)
 
     def __str__(self) -> str:

@@ -1,17 +1,21 @@
-"""PeriodClock and IterationRecorder on a stock torchrl Trainer built by hand."""
+"""PeriodClock and IterationRecorder on a stock torchrl Trainer built by hand, and the
+settings a hand-built ClusterInferenceHook refuses at construction."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 from torchrl.envs import TransformedEnv
 from torchrl.trainers import Trainer
 
 from llirl.collectors import EpisodeCollector
 from llirl.envs import NavigationEnv
+from llirl.methods import ClusterInferenceHook, PolicyLibrary
+from llirl.mixture import ConjugateEnvMixture
 from llirl.objectives import ReinforceLoss
 from llirl.periods import IterationRecorder, LifelongState, PeriodClock
-from llirl.policies import GaussianMLPActor
+from llirl.policies import GaussianMLPActor, UniformPolicy
 from llirl.transforms import TaskSchedule
 
 
@@ -67,3 +71,43 @@ def test_hooks_on_a_plain_torchrl_trainer():
     ]
     assert state.complete and np.isfinite(state.returns).all()
     assert state.env_steps == collector.frames
+
+
+TASKS = torch.tensor([[0.3, 0.3], [-0.3, 0.1]])
+
+
+def inference_hook(library: PolicyLibrary, **kwargs) -> ClusterInferenceHook:
+    """A hook on a tiny navigation env, built by hand as a user of stock parts would."""
+    env = TransformedEnv(NavigationEnv("goal", batch_size=2, horizon=5), TaskSchedule(TASKS))
+    actor = GaussianMLPActor(2, 2, hidden=(8,))
+    explorer = EpisodeCollector(env, UniformPolicy(-0.1, 0.1, 2))
+    settings = {"model": "g1", "window": 1, **kwargs}
+    return ClusterInferenceHook(ConjugateEnvMixture(4, 1), library, actor, explorer, **settings)
+
+
+def test_a_model_name_typo_is_refused_at_construction():
+    """Not a bare KeyError at the first period, after the exploration has run."""
+    expected = r"model='g_2' is not an environment model; use one of 'g1' .*'g2' .*'g3'"
+    with pytest.raises(ValueError, match=expected):
+        inference_hook(PolicyLibrary(), model="g_2")
+
+
+def test_a_shared_entry_the_actor_lacks_is_refused_when_the_hook_is_built():
+    expected = (
+        r"shared: \['trunk'\] match no entry of the policy's state_dict; it has "
+        r"\['log_std', 'mean_net.0.weight'.*name entries of that list"
+    )
+    with pytest.raises(ValueError, match=expected):
+        inference_hook(PolicyLibrary(shared=["trunk"]))
+    inference_hook(PolicyLibrary(shared=["log_std", "mean_net.0"]))  # entries and prefixes
+
+
+def test_the_library_refuses_an_unknown_shared_entry_when_it_first_meets_the_actor():
+    actor = GaussianMLPActor(2, 2, hidden=(8,))
+    with pytest.raises(ValueError, match=r"shared: \['head'\] match no entry.*log_std"):
+        PolicyLibrary(shared=["head"]).add(actor.state_dict())
+    library = PolicyLibrary(shared=["head"])
+    library.load_state_dict({"policies": [actor.state_dict()], "optimizer_states": [None],
+                             "active": None})  # fmt: skip
+    with pytest.raises(ValueError, match=r"shared: \['head'\] match no entry.*log_std"):
+        library.load(0, actor, None)

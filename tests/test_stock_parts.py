@@ -80,13 +80,23 @@ def test_a_padded_batch_with_its_own_mask_key():
 
 def test_a_batch_without_mask_ids_or_done_names_them():
     batch = TensorDict({("next", "reward"): torch.ones(4, 1)}, batch_size=[4])
-    with pytest.raises(KeyError, match=r"traj_ids.*done"):
+    either = (
+        r"needs one of the batch entries \('collector', 'traj_ids'\) or \('next', 'done'\) "
+        r"\(either suffices\); the batch has \('next', 'reward'\)"
+    )
+    with pytest.raises(KeyError, match=either):
         as_episodes(batch)
+    as_episodes(batch.set(("next", "done"), torch.ones(4, 1, dtype=torch.bool)))  # one is enough
 
 
 def test_build_windows_names_a_missing_key():
     with pytest.raises(KeyError, match="needs the batch entries action;"):
         build_windows(flat_batch([3]).exclude("action"), "g1", 1)
+
+
+def test_build_windows_names_an_unknown_model():
+    with pytest.raises(ValueError, match=r"kind='g_2' is not an environment model.*'g1'.*'g3'"):
+        build_windows(flat_batch([3]), "g_2", 1)
 
 
 def test_build_windows_reads_a_flat_batch_by_episode():
@@ -144,6 +154,28 @@ def test_task_schedule_with_apply_task_sets_gravity():
     assert env.base_env.unwrapped.g == 16.0
     with pytest.raises(ValueError, match="not both"):
         TaskSchedule(torch.tensor([[2.0]]), apply_task=gravity, task_key="task")
+
+
+@pytest.mark.parametrize("batched", ["SerialEnv", "ParallelEnv"])
+@pytest.mark.parametrize("route", ["apply_task", "set_task"])
+def test_task_schedule_on_a_batched_env_points_to_task_key(batched, route):
+    """A task set on a batched env never reaches its sub-envs (and torchrl's ``__getattr__``
+    recursed on the look-up): refused when attached, naming the route that works."""
+
+    def gravity(env, task, rows):
+        env.unwrapped.g = float(task[0])
+
+    kwargs = {"apply_task": gravity} if route == "apply_task" else {}
+    env = getattr(envs, batched)(2, pendulum)
+    expected = (
+        rf"{batched} through {'apply_task' if route == 'apply_task' else 'the env.s set_task'}"
+        r".*For a batched env, put the task in the reset tensordict: "
+        r'TaskSchedule\(tasks, task_key="task"\) on the outer env and TaskFromReset.*each worker'
+        r".*docs/examples/llirl_on_stock_parts.py"
+    )
+    with pytest.raises(TypeError, match=expected):
+        envs.TransformedEnv(env, TaskSchedule(torch.tensor([[2.0]]), **kwargs))
+    env.close(raise_if_closed=False)
 
 
 def test_episode_collector_on_an_unbatched_env():

@@ -37,14 +37,19 @@ def _key_text(key: NestedKey) -> str:
     return key if isinstance(key, str) else repr(tuple(key))
 
 
-def require_keys(batch: TensorDictBase, keys: Iterable[NestedKey], who: str) -> None:
+def require_keys(
+    batch: TensorDictBase, keys: Iterable[NestedKey], who: str, *, any_of: bool = False
+) -> None:
     """Raises a :class:`~llirl.errors.MissingKeyError` (a ``KeyError``) naming every key of
-    ``keys`` that ``batch`` lacks, and ``who``."""
+    ``keys`` that ``batch`` lacks, and ``who``; with ``any_of``, only when it lacks them all,
+    saying that one of them suffices."""
+    keys = list(keys)
     present = set(batch.keys(include_nested=True, leaves_only=False))
     missing = [k for k in keys if (k if isinstance(k, str) else tuple(k)) not in present]
-    if missing:
+    refused = len(missing) == len(keys) if any_of else bool(missing)
+    if refused:
         names = sorted(_key_text(k) for k in batch.keys(include_nested=True, leaves_only=True))
-        raise MissingKeyError(who, [_key_text(k) for k in missing], names)
+        raise MissingKeyError(who, [_key_text(k) for k in missing], names, any_of=any_of)
 
 
 def is_padded(batch: TensorDictBase, mask_key: NestedKey = MASK_KEY) -> bool:
@@ -89,7 +94,8 @@ def as_episodes(
             batch.set(MASK_KEY, batch.get(mask_key).to(torch.bool))
         return batch
     if TRAJ_KEY not in keys and ("next", "done") not in keys:
-        require_keys(batch, [TRAJ_KEY, ("next", "done")], "splitting a batch into episodes")
+        who = "splitting a batch into episodes"
+        require_keys(batch, [TRAJ_KEY, ("next", "done")], who, any_of=True)
     flat = batch.reshape(-1) if batch.batch_dims > 1 else batch
     if keep_index:
         flat = flat.clone(False)

@@ -46,14 +46,16 @@ def as_names(value: Sequence[str], setting: str) -> list[str]:
     return [str(name) for name in value]
 
 
-def check_entries(names: Sequence[str], module: nn.Module, setting: str) -> None:
+def check_entries(names: Sequence[str], module: nn.Module | dict[str, Any], setting: str) -> None:
     """Refuses ``names`` (entries or module prefixes) that match nothing in ``module``'s
-    ``state_dict``, naming ``setting`` and listing the entries it has."""
-    entries = list(module.state_dict())
+    ``state_dict`` (or in a ``state_dict`` given as it is), naming ``setting`` and listing the
+    entries it has: the one check behind the method's settings and the library's ``shared``."""
+    entries = list(module.state_dict() if isinstance(module, nn.Module) else module)
     unknown = [p for p in names if not any(_under(n, p) for n in entries)]
     if unknown:
         raise ValueError(
-            f"{setting}: {unknown} match no entry of the policy's state_dict; it has {entries}"
+            f"{setting}: {unknown} match no entry of the policy's state_dict; it has {entries}; "
+            "name entries of that list or the modules they lie in (their common prefixes)"
         )
 
 
@@ -77,7 +79,11 @@ class PolicyLibrary:
     Parameters named in ``shared`` are not swapped: one copy of them lives in the actor and
     goes on learning in every period, whichever cluster is active (a trunk shared by per-cluster
     heads, or one exploration noise for the whole library), together with its optimiser state.
-    The rest of each policy is the cluster's own.
+    The rest of each policy is the cluster's own. A ``shared`` name that matches no entry of
+    the actor is refused, listing the actor's entries, when the library first meets the actor:
+    in :meth:`add`, :meth:`load`, :meth:`policy` or :meth:`store`, or when a
+    :class:`~llirl.methods.ClusterInferenceHook` is built with both (as the method refuses it
+    in ``setup``).
 
     Args:
         keep_optimizer_state: store the optimiser's state with each policy and restore it with
@@ -93,6 +99,8 @@ class PolicyLibrary:
         self.policies: list[dict[str, torch.Tensor]] = []
         self.optimizer_states: list[OptimizerShare | None] = []
         self.active: int | None = None
+        #: ``id`` of the module ``shared`` was last checked against (see :meth:`_meet`).
+        self._met: int | None = None
 
     def __len__(self) -> int:
         return len(self.policies)
@@ -106,11 +114,20 @@ class PolicyLibrary:
         """Refuses ``shared`` names that match nothing in ``actor``, listing what it has."""
         check_entries(self.shared, actor, "shared")
 
+    def _meet(self, actor: nn.Module) -> None:
+        """Checks ``shared`` against ``actor`` the first time the library handles it: a name the
+        actor lacks would otherwise share nothing, silently, and every cluster would swap the
+        entry the user meant to keep live."""
+        if self.shared and self._met != id(actor):
+            self.check_shared(actor)
+            self._met = id(actor)
+
     def policy(
         self, cluster: int, actor: nn.Module, keep: Sequence[str] = ()
     ) -> dict[str, torch.Tensor]:
         """Cluster ``cluster``'s policy as :meth:`load` puts it into ``actor``: its own weights,
         and the shared ones (and those in ``keep``) as the actor holds them now."""
+        self._meet(actor)
         stored = self.policies[cluster]
         if not (self.shared or keep):
             return stored
@@ -134,6 +151,8 @@ class PolicyLibrary:
                 "optimizer_state is a module's share of the optimiser state "
                 "(PolicyLibrary.share(actor, optimizer)), not an optimiser state_dict"
             )
+        if not self.policies:  # the first policy: the actor's entries, before any load
+            check_entries(self.shared, policy_state, "shared")
         self.policies.append(_clone(policy_state))
         keep = self.keep_optimizer_state and optimizer_state is not None
         self.optimizer_states.append(
@@ -175,6 +194,7 @@ class PolicyLibrary:
         """Writes the live actor (and its optimiser share) back to the active cluster."""
         if self.active is None:
             raise RuntimeError("no active cluster: load one before storing")
+        self._meet(actor)
         self.policies[self.active] = _clone(actor.state_dict())
         if optimizer is not None and self.keep_optimizer_state:
             self.optimizer_states[self.active] = self.share(actor, optimizer)

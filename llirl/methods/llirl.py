@@ -38,7 +38,7 @@ from llirl.methods.llirl_hooks import (
 )
 from llirl.mixture.conjugate import ConjugateEnvMixture
 from llirl.mixture.mixture import EnvModelMixture, InferenceResult
-from llirl.mixture.models import MODEL_KINDS, output_dim
+from llirl.mixture.models import check_model, output_dim
 from llirl.periods import metrics as names
 from llirl.policies.exploration import ExplorationPolicy
 from llirl.policies.gaussian import UniformPolicy
@@ -150,9 +150,7 @@ class LLIRL(LifelongMethod):
         super().setup(run)
         env = run.base_env
         kind = self.model or run.info.env_model
-        if kind not in MODEL_KINDS:
-            raise ValueError(f"env.model must be one of {MODEL_KINDS}, got {kind!r}")
-        self.kind = kind
+        self.kind = check_model(kind, "env.model")
         if self.explore_episodes is None:
             self.explore_episodes = run.info.explore_episodes
         seed = run.info.seed

@@ -29,7 +29,7 @@ from llirl.collectors.layout import MASK_KEY, as_episodes, require_keys
 from llirl.errors import NumericalError
 from llirl.methods.library import OptimizerShare, PolicyLibrary
 from llirl.mixture.mixture import InferenceResult, Mixture
-from llirl.mixture.models import WINDOW_KEYS, build_windows
+from llirl.mixture.models import WINDOW_KEYS, build_windows, check_model
 from llirl.periods.hooks import PeriodClock
 from llirl.periods.state import LifelongState
 from llirl.policies.exploration import sampling_from
@@ -134,7 +134,8 @@ class ClusterInferenceHook(TrainerHookBase):
             collector writes (see :func:`~llirl.collectors.layout.as_episodes`).
 
     Keyword Args:
-        model: the environment-model form, ``"g1"``, ``"g2"`` or ``"g3"``.
+        model: the environment-model form, ``"g1"``, ``"g2"`` or ``"g3"`` (any other name is
+            refused here, as is a ``library.shared`` name that ``actor`` lacks).
         window: ``h``, steps per model sample. Defaults to ``4``.
         explore_batches: exploration batches (of ``m`` episodes) per period. Defaults to ``1``.
         new_policy_init: the policy of a new cluster (with the optimiser state it was trained
@@ -182,6 +183,8 @@ class ClusterInferenceHook(TrainerHookBase):
         mask_key: NestedKey = MASK_KEY,
     ) -> None:
         check_settings(new_policy_init=new_policy_init)
+        check_model(model)  # a typo fails here, not at the first period
+        library.check_shared(actor)  # as does a shared entry the actor lacks
         if explore_batches < 1:
             raise ValueError(f"explore_batches must be >= 1, got {explore_batches}")
         if not (isinstance(explorer, BaseCollector) or callable(explorer)):
@@ -205,6 +208,8 @@ class ClusterInferenceHook(TrainerHookBase):
         self.optimizer, self.state, self.generator = optimizer, state, generator
         self.on_result = on_result
         self.mask_key = mask_key
+        #: the cluster of each period so far, 0-based as ``InferenceResult.cluster`` and
+        #: ``library.active``; the run files (``clusters.jsonl``, ``summary.json``) count from 1
         self.assignments: list[int] = []
         #: the env steps of a frozen explorer's extra exploration when it took its snapshot
         self.snapshot_steps = 0

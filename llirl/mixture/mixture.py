@@ -43,7 +43,15 @@ MIN_POSTERIOR = 1e-6
 
 @dataclass
 class InferenceResult:
-    """What one period's inference found (0-based cluster indices; lists for JSON)."""
+    """What one period's inference found (lists for JSON).
+
+    ``cluster`` and the positions of the per-cluster lists count from 0, as
+    :attr:`~llirl.methods.ClusterInferenceHook.assignments` and
+    :attr:`~llirl.methods.PolicyLibrary.active` do: the Python objects are 0-based. The run
+    files and summaries count from 1 (``clusters.jsonl``'s ``record["cluster"]`` is
+    ``cluster + 1``, its ``record["period"]`` the hook's ``period + 1``); the numbering is kept
+    as it is because scripts that read the run files rely on it.
+    """
 
     log_prior: list[float]
     log_likelihood: list[float]

@@ -29,10 +29,26 @@ WINDOW_KEYS: tuple[NestedKey, ...] = (
 )
 
 
+#: What each model predicts, for messages that list the valid kinds.
+MODEL_TARGETS: dict[str, str] = {"g1": "reward", "g2": "next observation", "g3": "both"}
+
+
+def check_model(kind: str, setting: str = "model") -> str:
+    """Returns ``kind``, refused unless it is one of :data:`MODEL_KINDS`.
+
+    Called where a kind is first given (the hook's constructor, the method's setup), so that a
+    typo such as ``"g_2"`` fails at once with the setting named, not as a bare ``KeyError`` at
+    the first period, once exploration has run.
+    """
+    if kind not in MODEL_KINDS:
+        valid = ", ".join(f"{k!r} ({MODEL_TARGETS[k]})" for k in MODEL_KINDS)
+        raise ValueError(f"{setting}={kind!r} is not an environment model; use one of {valid}")
+    return kind
+
+
 def output_dim(kind: str, obs_dim: int) -> int:
     """Width of one step's target: 1 (reward), ``obs_dim`` (next state) or both."""
-    if kind not in MODEL_KINDS:
-        raise ValueError(f"unknown environment model {kind!r}; valid: {MODEL_KINDS}")
+    check_model(kind, "kind")
     return {"g1": 1, "g2": obs_dim, "g3": 1 + obs_dim}[kind]
 
 
@@ -63,6 +79,7 @@ def build_windows(
         ``(X [N, h * (obs_dim + act_dim)], Y [N, h * output_dim], episode [N])``: one row per
         window whose ``h`` steps all lie inside one episode, and the episode (row) it came from.
     """
+    check_model(kind, "kind")
     if window < 1:
         raise ValueError(f"window must be >= 1, got {window}")
     require_keys(batch, WINDOW_KEYS, "build_windows")

@@ -19,7 +19,9 @@ is attached, naming them when none applies):
 3. ``task_key``: the task travels *in the reset tensordict* under that key, so that it reaches
    the workers of a ``ParallelEnv`` (or the sub-envs of a ``SerialEnv``); each worker env reads it
    with a :class:`TaskFromReset` transform. Applied at resets only: a period's episodes start on
-   its task once the collector resets (``reset_at_each_iter=True``).
+   its task once the collector resets (``reset_at_each_iter=True``). The only protocol for a
+   ``SerialEnv`` / ``ParallelEnv``: the other two are refused on a batched env, whose sub-envs a
+   task set on the batched env itself never reaches.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.utils import NestedKey
 from torchrl.data import Composite, Unbounded
 from torchrl.envs import EnvBase, Transform
+from torchrl.envs.batched_envs import BatchedEnvBase
 
 from llirl.envs.batched import BatchedTaskEnv
 from llirl.envs.tasks import TaskSampler
@@ -120,6 +123,10 @@ class TaskSchedule(Transform):
         )
 
     def _check_protocol(self, base: EnvBase) -> None:
+        if isinstance(base, BatchedEnvBase) and self.task_key is None:
+            # Checked first: any attribute look-up on a batched env that is not running yet
+            # (``set_task``, ``unwrapped``) recurses in torchrl's ``__getattr__``.
+            self._refuse_batched(base)
         if (
             self.apply_task is None
             and self.task_key is None
@@ -130,6 +137,20 @@ class TaskSchedule(Transform):
                 "apply_task=(env, task, rows) -> None, or task_key=... with a TaskFromReset on "
                 "the worker envs, or use an env with a set_task(task, rows) method"
             )
+
+    def _refuse_batched(self, base: BatchedEnvBase) -> None:
+        """Refuses protocols 1 and 2 on a ``SerialEnv`` / ``ParallelEnv``: its sub-envs live
+        behind it (in other processes for a ``ParallelEnv``), so a task set on the batched env
+        itself never reaches them; only a reset's tensordict does."""
+        route = "apply_task=..." if self.apply_task is not None else "the env's set_task"
+        raise TypeError(
+            f"TaskSchedule cannot set a task on a {type(base).__name__} through {route}: a "
+            "batched torchrl env does not pass it on to its sub-envs. For a batched env, put "
+            'the task in the reset tensordict: TaskSchedule(tasks, task_key="task") on the '
+            "outer env and TaskFromReset(apply_task, task_dim) in each worker env, with "
+            "reset_at_each_iter=True on the collectors (docs/examples/llirl_on_stock_parts.py "
+            "does exactly that)"
+        )
 
     def set_container(self, container: Any) -> None:
         super().set_container(container)
