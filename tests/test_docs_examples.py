@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 
@@ -40,3 +41,33 @@ def test_stock_parts_example_on_batched_envs(kind):
     """A SerialEnv / ParallelEnv of 4 Pendulums, the task carried in the reset tensordict."""
     out = _run(ROOT / "docs" / "examples" / "llirl_on_stock_parts.py", kind)
     assert "cluster per period:  [1, 2, 3, 2, 1, 3, 2]" in out
+
+
+#: The calls the hand-built setup of docs/own_env.md shares with the example it lists.
+LISTED_CALLS = ("Trainer", "Collector", "LifelongState", "PeriodClock", "IterationRecorder",
+                "PolicyLibrary", "ClusterInferenceHook", "PolicyWriteBackHook")  # fmt: skip
+
+
+def _calls(text: str, name: str) -> list[str]:
+    """Every call ``name(...)`` in ``text``, comments and whitespace dropped."""
+    code = re.sub(r"\s+", "", "\n".join(line.split("  #")[0] for line in text.splitlines()))
+    calls = []
+    for match in re.finditer(rf"(?<![\w.]){name}\(", code):
+        depth, end = 0, match.end() - 1
+        for end in range(match.end() - 1, len(code)):
+            depth += {"(": 1, ")": -1}.get(code[end], 0)
+            if depth == 0:
+                break
+        calls.append(code[match.start() : end + 1].replace(",)", ")"))
+    return calls
+
+
+def test_own_env_listing_builds_the_pieces_as_the_example_does():
+    """The page's listing is not run (the example is): its constructions must be the example's."""
+    page = (ROOT / "docs" / "own_env.md").read_text()
+    listing = page.split("## 5. The whole setup on a stock Trainer")[1].split("```python")[1]
+    listing = listing.split("```")[0]
+    example = (ROOT / "docs" / "examples" / "llirl_on_stock_parts.py").read_text()
+    for name in LISTED_CALLS:
+        assert _calls(listing, name), name
+        assert set(_calls(listing, name)) <= set(_calls(example, name)), name
