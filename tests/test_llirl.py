@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 
 import numpy as np
@@ -265,7 +266,7 @@ def test_zeta_sets_the_number_of_clusters_on_iid_goals():
         for x, y, episodes in periods:
             mixture.infer(x, y, episodes)
         counts.append(mixture.num_clusters)
-    steps = zip(counts[1:], counts[2:])
+    steps = itertools.pairwise(counts[1:])
     assert counts[0] == 1 and all(b >= a - 1 for a, b in steps) and counts[-1] > counts[1], counts
 
 
