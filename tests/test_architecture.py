@@ -208,3 +208,55 @@ def test_the_docs_settings_tables_match_the_configs(method):
             assert float(written) == value, (key, written, value)
         else:
             assert written == _as_written(value), (key, written, value)
+
+
+def _schema_defaults(schema: type) -> dict[str, object]:
+    import dataclasses
+
+    out: dict[str, object] = {}
+    for f in dataclasses.fields(schema):
+        if f.default is not dataclasses.MISSING:
+            out[f.name] = f.default
+        elif f.default_factory is not dataclasses.MISSING:
+            out[f.name] = f.default_factory()
+    return out
+
+
+@pytest.mark.parametrize(
+    ("method", "schema"),
+    [("ca", "CASchema"), ("llirl", "LLIRLSchema"), ("robust", "RobustSchema"),
+     ("adaptive", "AdaptiveSchema"), ("maml", "MAMLSchema")],
+)  # fmt: skip
+def test_the_method_schemas_default_to_the_yaml(method, schema):
+    """A setting's default is the same in ``conf/method/<name>.yaml`` and in its schema."""
+    import llirl.schema
+
+    node = OmegaConf.load(CONF / "method" / f"{method}.yaml")
+    settings = {k: v for k, v in OmegaConf.to_container(node, resolve=False).items()
+                if k not in ("defaults", "_target_")}  # fmt: skip
+    defaults = _schema_defaults(getattr(llirl.schema, schema))
+    for key, value in settings.items():
+        assert key in defaults, (method, key)
+        if isinstance(value, str) and value.startswith("${"):
+            continue  # another key's value (e.g. ${train.iterations}): the yaml is its home
+        assert defaults[key] == value, (method, key, defaults[key], value)
+
+
+def test_llirl_and_its_default_mixture_default_to_the_method_config():
+    """``LLIRL(...)`` and ``ConjugateEnvMixture(...)`` built by hand default to what
+    ``method=llirl`` runs (the keys they take)."""
+    import inspect
+
+    from llirl.methods import LLIRL
+    from llirl.mixture import ConjugateEnvMixture
+
+    node = OmegaConf.load(CONF / "method" / "llirl.yaml")
+    settings = OmegaConf.to_container(node, resolve=False)
+    for cls in (LLIRL, ConjugateEnvMixture):
+        params = inspect.signature(cls.__init__).parameters
+        shared = [k for k in settings if k in params and k not in ("self",)]
+        assert shared, cls
+        for key in shared:
+            default = params[key].default
+            default = list(default) if isinstance(default, tuple) else default
+            assert default == settings[key], (cls.__name__, key, default, settings[key])
