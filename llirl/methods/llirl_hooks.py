@@ -331,18 +331,8 @@ class ClusterInferenceHook(TrainerHookBase):
             self.state.env_steps += steps
         record = {
             "period": period + 1,
-            "cluster": result.cluster + 1,
-            "num_clusters": result.num_clusters,
-            "expanded": result.expanded,
-            "log_prior": result.log_prior,
-            "log_likelihood": result.log_likelihood,
-            "initial_log_posterior": result.initial_log_posterior,
-            "initial_posterior": result.initial_posterior,
-            "posterior": result.posterior,
-            "updated_log_likelihood": result.updated_log_likelihood,
-            "em_steps": result.em_steps,
-            "noise_std": result.noise_std,
-            "num_samples": result.num_samples,
+            **result.as_dict(),
+            "cluster": result.cluster + 1,  # the run files count from 1
             "start": begin,
             "start_returns": start_returns,
             "explore_steps": steps,
