@@ -365,3 +365,16 @@ def test_the_protocol_falls_back_to_the_configuration(tmp_path):
     # config.yaml: train.episodes 4, schedule.num_periods null (T from a tasks file: unknown)
     assert run_protocol(load_run(run_dir)) == Protocol(None, 3, 4)
     assert Protocol(None, 3, 4).short() == "? x 3 x 4"
+
+
+def test_settings_that_do_not_change_results_do_not_split_rows(tmp_path):
+    """Runs of one sweep made before and after ``checkpoint.keep`` existed are one row."""
+    for seed in (0, 1):
+        path = make_run(tmp_path / "runs", f"ca_{seed}", seed=seed)
+        if seed:
+            config = OmegaConf.load(path / "config.yaml")
+            config.checkpoint = {"keep": 2}
+            OmegaConf.save(config, path / "config.yaml")
+    out, _ = report(tmp_path)
+    (row,) = read_csv(out / "table.csv")
+    assert row["seeds"] == "0;1"

@@ -29,7 +29,7 @@ log = logging.getLogger(__name__)
 #: which the row and column already say); a key matches itself and everything below it.
 IGNORED_SETTINGS: tuple[str, ...] = (
     "seed", "progress", "resume", "device", "threads", "logger", "env", "hydra", "method.name",
-    "method._target_", "method.pretrain_cache", "method.pretrain_cache_dir",
+    "method._target_", "method.pretrain_cache", "method.pretrain_cache_dir", "checkpoint",
 )  # fmt: skip
 
 #: Sizes taken from ``summary.json``, which records what the run did even when ``config.yaml``
