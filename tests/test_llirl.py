@@ -358,3 +358,19 @@ def test_a_frozen_explorer_keeps_the_first_periods_policy_and_counts_its_steps(t
     restored.load_state_dict(hook.state_dict())
     assert all(torch.equal(restored.behaviour.snapshot_state()[k], v) for k, v in snapshot.items())
     assert restored.snapshot_steps == hook.snapshot_steps
+
+
+@pytest.mark.parametrize("variant", ["llirl_holdout", "llirl_literal", "llirl_trunk"])
+def test_every_named_variant_runs_as_its_page_says(tmp_path, variant):
+    """Each variant of docs/methods/llirl.md ("Named variants") through the real config."""
+    r, s = run(tmp_path, f"method={variant}", *SMALL_MODELS, "schedule.num_periods=3")
+    assert s["status"] == "complete"
+    starts = {rec["start"] for rec in r.method.records}
+    if variant == "llirl_trunk":
+        assert r.method.library.shared  # the trunk and log_std stay in the live actor
+        assert isinstance(r.method.mixture, ConjugateEnvMixture)
+    else:  # the paper's MLP models, window 4, always the cluster's own policy
+        assert isinstance(r.method.mixture, EnvModelMixture)
+        assert r.method.window == 4 and starts == {"cluster"}
+    if variant == "llirl_literal":
+        assert r.method.mixture.candidate_fit_epochs == 0  # the candidate as initialised

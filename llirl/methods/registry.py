@@ -20,10 +20,8 @@ METHODS: dict[str, str] = {
 }
 #: Configs of LLIRL with other settings, each documented in docs/methods/llirl.md.
 LLIRL_VARIANTS: tuple[str, ...] = (
-    "llirl_hard",
     "llirl_holdout",
     "llirl_literal",
-    "llirl_mean",
     "llirl_trunk",
 )
 

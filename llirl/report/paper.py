@@ -101,7 +101,7 @@ AUTHOR_OUTPUTS: dict[str, dict[str, float]] = {
 
 
 def paper_method(method: str) -> str | None:
-    """The paper's method a project method belongs to: ``llirl_hard`` is a form of LLIRL."""
+    """The paper's method a project method belongs to: ``llirl_trunk`` is a form of LLIRL."""
     if method in PAPER_METHODS:
         return method
     base = method.split("_", 1)[0]
