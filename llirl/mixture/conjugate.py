@@ -302,20 +302,28 @@ class ConjugateEnvMixture(nn.Module):
         With ``with_noise``, also the posterior-mean noise std ``sqrt(b_n / a_n)`` averaged over
         outputs.
         """
+        evidence, _, variance = self._posterior(n, gram, cross, square)
+        if with_noise:
+            return evidence, variance.mean(-1).sqrt()
+        return evidence
+
+    def _posterior(
+        self, n: torch.Tensor, gram: torch.Tensor, cross: torch.Tensor, square: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(log marginal [...], posterior-mean weights [..., F, D], posterior-mean noise
+        variance b_n / a_n [..., D])`` of statistics batched over leading dimensions, from one
+        Cholesky factorisation each."""
         f = gram.shape[-1]
         alpha = self.prior_precision
         eye = torch.eye(f, dtype=gram.dtype, device=gram.device)
-        precision = gram + alpha * eye
-        chol, info = torch.linalg.cholesky_ex(precision)
+        chol, info = torch.linalg.cholesky_ex(gram + alpha * eye)
         if bool((info != 0).any()):
             raise NumericalError("environment-model precision (not positive definite)")
         mean = torch.cholesky_solve(cross, chol)
         logdet = 2 * torch.log(torch.diagonal(chol, dim1=-2, dim2=-1)).sum(-1)
         fit = (cross * mean).sum(-2)
         evidence, b_n, a_n = self._evidence(n, logdet, fit, square, f, torch.as_tensor(alpha))
-        if with_noise:
-            return evidence, (b_n / a_n.unsqueeze(-1)).mean(-1).sqrt()
-        return evidence
+        return evidence, mean, b_n / a_n.unsqueeze(-1)
 
     def _evidence(
         self,
@@ -342,15 +350,18 @@ class ConjugateEnvMixture(nn.Module):
         )
         return per_output.sum(-1), b_n, a_n
 
-    def _predictive(self, stats: tuple[torch.Tensor, ...]) -> torch.Tensor:
-        """``log p(D | cluster l)`` for the existing clusters and a new one, ``[L + 1]``."""
+    def _predictive(
+        self, stats: tuple[torch.Tensor, ...]
+    ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
+        """``log p(D | cluster l)`` for the existing clusters and a new one, ``[L + 1]``, and
+        the period's own posterior-mean fit ``(weights, noise variance)``, the new cluster's."""
         n, gram, cross, square = stats
-        new = self.log_marginal(n, gram, cross, square).view(1)
+        new, own_mean, own_variance = self._posterior(n, gram, cross, square)
         if not self.num_clusters:
-            return new
+            return new.view(1), (own_mean, own_variance)
         joint = self.log_marginal(self.count + n, self.gram + gram, self.cross + cross,
                                   self.square + square)  # fmt: skip
-        return torch.cat([joint - self.evidence, new])
+        return torch.cat([joint - self.evidence, new.view(1)]), (own_mean, own_variance)
 
     def _scale(self, num_samples: int, episodes: torch.Tensor | None) -> float:
         """The factor turning a log predictive over samples into the ``sum``, ``mean`` or
@@ -362,32 +373,18 @@ class ConjugateEnvMixture(nn.Module):
         episodes_seen = 1 if episodes is None else int(torch.unique(episodes).numel())
         return episodes_seen / num_samples
 
-    def _plug_in(
-        self, count: torch.Tensor, gram: torch.Tensor, cross: torch.Tensor, square: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """The posterior-mean weights ``[..., F, D]`` and noise variance ``[..., D]`` of
-        statistics batched over leading dimensions."""
-        eye = torch.eye(gram.shape[-1], dtype=gram.dtype, device=gram.device)
-        chol, info = torch.linalg.cholesky_ex(gram + self.prior_precision * eye)
-        if bool((info != 0).any()):
-            raise NumericalError("environment-model precision (not positive definite)")
-        mean = torch.cholesky_solve(cross, chol)
-        b0 = self.min_sigma**2
-        b_n = (b0 + 0.5 * (square - (cross * mean).sum(-2))).clamp_min(b0 * 1e-6)
-        return mean, b_n / (1.0 + 0.5 * count).unsqueeze(-1)
-
     def _per_sample(
         self,
         phi: torch.Tensor,
         yn: torch.Tensor,
-        stats: tuple[torch.Tensor, ...],
+        own: tuple[torch.Tensor, torch.Tensor],
         weight: torch.Tensor | None,
     ) -> torch.Tensor:
         """``[L + 1, N]``: each sample's log density under each cluster's posterior (kept with
-        its statistics) and under the period's own (the new cluster after this data), Gaussian
-        with the posterior-mean weights and noise. Only their correlation along the
-        trajectories is used."""
-        own_mean, own_variance = self._plug_in(*stats)
+        its statistics) and under the period's own fit ``own`` (the new cluster after this
+        data), Gaussian with the posterior-mean weights and noise. Only their correlation
+        along the trajectories is used."""
+        own_mean, own_variance = own
         mean = torch.cat([self.fit_mean, own_mean.unsqueeze(0)])  # [L + 1, F, D]
         variance = torch.cat([self.fit_variance, own_variance.unsqueeze(0)]).unsqueeze(1)
         error = yn.unsqueeze(0) - torch.einsum("nf,lfd->lnd", phi, mean)
@@ -396,14 +393,13 @@ class ConjugateEnvMixture(nn.Module):
 
     def _in_units(
         self,
-        raw: torch.Tensor,
+        predictive: tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]],
         phi: torch.Tensor,
         yn: torch.Tensor,
-        stats: tuple[torch.Tensor, ...],
         episodes: torch.Tensor | None,
         weight: torch.Tensor | None,
     ) -> tuple[torch.Tensor, list[float] | None]:
-        """The log predictives ``raw`` ``[L + 1]`` in the configured units, and with
+        """The log predictives of :meth:`_predictive` ``[L + 1]`` in the configured units, and with
         ``likelihood="ess"`` the integrated autocorrelation times measured.
 
         ``"ess"``: each cluster's evidence against the new one, ``raw_l - raw_new``, is a sum of
@@ -417,9 +413,10 @@ class ConjugateEnvMixture(nn.Module):
         look less correlated lost to a new cluster (measured: 3 of 6 seeds of four recurring
         goal sites split a site at zeta 1e-30, against none).
         """
+        raw, own = predictive
         if self.likelihood_mode != "ess":
             return raw * self._scale(phi.shape[0], episodes), None
-        per_sample = self._per_sample(phi, yn, stats, weight)
+        per_sample = self._per_sample(phi, yn, own, weight)
         ratios = per_sample[:-1] - per_sample[-1:]
         times = integrated_time(torch.cat([ratios, per_sample[-1:]]), episodes)
         return raw / times.max(), times.tolist()
@@ -438,7 +435,7 @@ class ConjugateEnvMixture(nn.Module):
         phi, yn = self._design(x, y)
         weight = self._robust_weights(phi, yn)
         stats = self._sums(phi, yn, weight)
-        log_lik, _ = self._in_units(self._predictive(stats), phi, yn, stats, episodes, weight)
+        log_lik, _ = self._in_units(self._predictive(stats), phi, yn, episodes, weight)
         return log_lik[: self.num_clusters]
 
     def score(
@@ -519,7 +516,7 @@ class ConjugateEnvMixture(nn.Module):
         stats = self._sums(phi, yn, weight)
         old = self.num_clusters
         log_prior = self.prior.log_prior()
-        log_lik, times = self._in_units(self._predictive(stats), phi, yn, stats, episodes, weight)
+        log_lik, times = self._in_units(self._predictive(stats), phi, yn, episodes, weight)
         initial_log = torch.log_softmax(log_lik + log_prior, dim=0)
         if not bool(torch.isfinite(initial_log).any()):
             raise NumericalError("environment-model posterior")
@@ -591,14 +588,11 @@ class ConjugateEnvMixture(nn.Module):
             self.gram[i] += w[i] * gram
             self.cross[i] += w[i] * cross
             self.square[i] += w[i] * square
-        evidence, noise = self.log_marginal(
-            self.count[active], self.gram[active], self.cross[active], self.square[active],
-            with_noise=True,
-        )  # fmt: skip
-        self.evidence[active], self.noise[active] = evidence, noise
-        self.fit_mean[active], self.fit_variance[active] = self._plug_in(
+        evidence, mean, variance = self._posterior(
             self.count[active], self.gram[active], self.cross[active], self.square[active]
         )
+        self.evidence[active], self.noise[active] = evidence, variance.mean(-1).sqrt()
+        self.fit_mean[active], self.fit_variance[active] = mean, variance
 
     # ------------------------------------------------------------------------------ state
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
