@@ -56,11 +56,13 @@ class Range:
     integer: bool = False
     #: ``None`` is allowed too (an automatic choice)
     nullable: bool = False
+    #: ``inf`` is allowed too (a limit: a new cluster every period, Gaussian noise)
+    infinite: bool = False
 
 
 #: The methods' numeric settings, by name (the same name in every method that has it).
 RANGES: dict[str, Range] = {
-    "zeta": Range(lambda v: v >= 0, ">= 0 (inf for a new cluster every period)"),
+    "zeta": Range(lambda v: v >= 0, ">= 0 (inf for a new cluster every period)", infinite=True),
     "window": Range(lambda v: v >= 1, ">= 1", integer=True),
     "sigma": Range(lambda v: v > 0 and math.isfinite(v), "finite and > 0"),
     "min_sigma": Range(lambda v: v > 0 and math.isfinite(v), "finite and > 0"),
@@ -68,9 +70,10 @@ RANGES: dict[str, Range] = {
     "lengthscale": Range(lambda v: v > 0 and math.isfinite(v), "finite and > 0", nullable=True),
     "prior_precision": Range(lambda v: v > 0 and math.isfinite(v), "finite and > 0", nullable=True),
     "noise_dof": Range(
-        lambda v: v > 0 and math.isfinite(v),
-        "finite and > 0 (or null for Gaussian noise)",
+        lambda v: v > 0,
+        "> 0 (inf: Gaussian noise; null: the env config's choice)",
         nullable=True,
+        infinite=True,
     ),
     "temperature": Range(lambda v: v > 0 and math.isfinite(v), "finite and > 0"),
     "model_lr": Range(lambda v: v > 0 and math.isfinite(v), "finite and > 0"),
@@ -96,7 +99,7 @@ RANGES: dict[str, Range] = {
 CHOICES: dict[str, tuple[Any, ...]] = {
     "mixture": MIXTURES,
     "likelihood": LIKELIHOODS,
-    "explore": EXPLORE_MODES,
+    "explore": (None, *EXPLORE_MODES),
     "candidate_init": CANDIDATE_INITS,
     "model_optimizer": MODEL_OPTIMIZERS,
     "new_policy_init": NEW_POLICY_INITS,

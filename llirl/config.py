@@ -15,7 +15,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from llirl.choices import CHOICES, RANGES, SCHEDULE_KINDS, SCHEDULE_ORDERS
+from llirl.choices import CHOICES, EXPLORE_MODES, RANGES, SCHEDULE_KINDS, SCHEDULE_ORDERS
 from llirl.errors import ConfigError
 
 #: The paper's number of periods, used when neither ``schedule.num_periods`` nor a tasks file
@@ -34,14 +34,14 @@ def _get(cfg: DictConfig, key: str, default: Any = _MISSING) -> Any:
     return value
 
 
-def _number(cfg: DictConfig, key: str, *, integer: bool = False) -> float:
+def _number(cfg: DictConfig, key: str, *, integer: bool = False, infinite: bool = False) -> float:
     value = _get(cfg, key)
     kind = "an integer" if integer else "a number"
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ConfigError(key, f"must be {kind}, got {value!r}")
     if integer and not isinstance(value, int):
         raise ConfigError(key, f"must be {kind}, got {value!r}")
-    if not math.isfinite(float(value)):
+    if not (infinite and math.isinf(float(value))) and not math.isfinite(float(value)):
         raise ConfigError(key, f"must be finite, got {value!r}")
     return value
 
@@ -54,11 +54,13 @@ def check_range(
     *,
     integer: bool = False,
     optional: bool = False,
+    infinite: bool = False,
 ) -> None:
-    """Raises :class:`ConfigError` unless ``cfg[key]`` is a number for which ``test`` holds."""
+    """Raises :class:`ConfigError` unless ``cfg[key]`` is a number for which ``test`` holds
+    (``None`` passes if ``optional``, ``+-inf`` reaches ``test`` only if ``infinite``)."""
     if optional and _get(cfg, key, None) is None:
         return
-    value = _number(cfg, key, integer=integer)
+    value = _number(cfg, key, integer=integer, infinite=infinite)
     if not test(value):
         raise ConfigError(key, f"must be {allowed}, got {value!r}")
 
@@ -147,6 +149,12 @@ def _validate_env(cfg: DictConfig) -> None:
     env = _get(cfg, "env")
     if "explore_episodes" in env:
         check_range(cfg, "env.explore_episodes", lambda v: v >= 1, ">= 1", integer=True)
+    if _get(cfg, "env.explore", None) is not None:
+        _check_choice(cfg, "env.explore", EXPLORE_MODES)
+    if _get(cfg, "env.noise_dof", None) is not None:
+        check_range(
+            cfg, "env.noise_dof", lambda v: v > 0, "> 0 (inf: Gaussian noise)", infinite=True
+        )
     if _get(cfg, "env.velocity_range", None) is not None:
         rng = _get(cfg, "env.velocity_range")
         ok = OmegaConf.is_list(rng) and len(rng) == 2
@@ -191,10 +199,8 @@ def _validate_method(cfg: DictConfig) -> None:
     for name, limits in RANGES.items():
         if name in method:
             key = f"method.{name}"
-            if name == "zeta" and _get(cfg, key) == math.inf:
-                continue
             check_range(cfg, key, limits.test, limits.text, integer=limits.integer,
-                        optional=limits.nullable)  # fmt: skip
+                        optional=limits.nullable, infinite=limits.infinite)  # fmt: skip
     for name, choices in CHOICES.items():
         if name in method:
             _check_choice(cfg, f"method.{name}", choices)

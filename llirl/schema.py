@@ -78,6 +78,8 @@ class NavigationEnvSchema:
     horizon: int = 100
     model: str = MISSING
     explore_episodes: int = 1
+    explore: Optional[str] = None  # noqa: UP045
+    noise_dof: Optional[float] = None  # noqa: UP045
 
 
 @dataclass
@@ -89,6 +91,8 @@ class LocomotionEnvSchema:
     velocity_range: Optional[list[float]] = None  # noqa: UP045
     model: str = "g1"
     explore_episodes: int = 3
+    explore: Optional[str] = None  # noqa: UP045
+    noise_dof: Optional[float] = None  # noqa: UP045
 
 
 @dataclass
@@ -102,6 +106,8 @@ class DMControlEnvSchema:
     velocity_coef: float = 1.0
     model: str = "g1"
     explore_episodes: int = 3
+    explore: Optional[str] = None  # noqa: UP045
+    noise_dof: Optional[float] = None  # noqa: UP045
 
 
 @dataclass
@@ -122,7 +128,7 @@ class LLIRLSchema:
     window: int = 1
     sigma: float = 0.25
     min_sigma: float = 0.05
-    noise_dof: Optional[float] = 4.0  # noqa: UP045
+    noise_dof: Optional[float] = None  # noqa: UP045
     normalise: bool = True
     likelihood: str = "ess"
     temperature: float = 1.0
@@ -139,7 +145,7 @@ class LLIRLSchema:
     candidate_fit_epochs: int = 1
     holdout: float = 0.5
     explore_episodes: Optional[int] = None  # noqa: UP045
-    explore: str = "uniform"
+    explore: Optional[str] = None  # noqa: UP045
     new_policy_init: str = "from_best"
     start: str = "compare"
     keep_optimizer_state: bool = True

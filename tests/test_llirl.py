@@ -190,6 +190,22 @@ def test_method_model_overrides_the_env_model(tmp_path):
     assert r2.method.kind == "g1" and r2.method.mixture.out_dim == 4  # the paper's h = 4
 
 
+def test_an_env_config_sets_the_exploration_and_the_noise_the_method_leaves_open(tmp_path):
+    """Type II's env config asks for the trained policy as explorer and Gaussian noise; the
+    method's own setting wins when given; Type I keeps the defaults (uniform, Student-t 4)."""
+    puddle = ("env=navigation/puddle", "method=llirl", *SMALL_MODELS)
+    r = build_run(compose_config(*TINY, *puddle), tmp_path / "a")
+    assert r.method.explore == "policy" and r.method.mixture.noise_dof is None
+    r = build_run(compose_config(*TINY, *puddle, "method.explore=uniform",
+                                 "method.noise_dof=8"), tmp_path / "b")  # fmt: skip
+    assert r.method.explore == "uniform" and r.method.mixture.noise_dof == 8.0
+    r = build_run(compose_config(*TINY, "method=llirl", *SMALL_MODELS), tmp_path / "c")
+    assert r.method.explore == "uniform" and r.method.mixture.noise_dof == 4.0
+    r = build_run(compose_config(*TINY, "method=llirl", *SMALL_MODELS,
+                                 "method.noise_dof=inf"), tmp_path / "d")  # fmt: skip
+    assert r.method.mixture.noise_dof is None  # the t-distribution's limit: Gaussian
+
+
 def test_a_copied_policy_brings_its_optimiser_state():
     actor = torch.nn.Linear(3, 2)
     opt = torch.optim.Adam(actor.parameters(), lr=1e-3)

@@ -130,6 +130,9 @@ BAD = [
     ("env=locomotion/hopper_vel,learner.advantage.reg_coeff=-1", "learner.advantage.reg_coeff"),
     ("env=locomotion/ant_vel,env.velocity_range=[1.0]", "env.velocity_range"),
     ("env=locomotion/ant_vel,env.explore_episodes=0", "env.explore_episodes"),
+    ("method=llirl,env.explore=greedy", "env.explore"),
+    ("method=llirl,env.noise_dof=0", "env.noise_dof"),
+    ("method=llirl,method.noise_dof=-1", "method.noise_dof"),
 ]  # fmt: skip
 
 

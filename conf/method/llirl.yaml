@@ -14,8 +14,9 @@ prior_precision: null         # conjugate: the weights' prior precision relative
 window: 1                     # h: consecutive (s, a) steps in one environment-model sample (the paper: 4)
 sigma: 0.25                   # mlp: the constant std of the Gaussian likelihood (eq. 11)
 min_sigma: 0.05               # conjugate: prior guess of the noise std, as a fraction of the targets' spread
-noise_dof: 4.0                # conjugate: Student-t noise with these degrees of freedom (steps no smooth model
-                              # fits weigh little); null: Gaussian noise (the exact conjugate model)
+noise_dof: null               # conjugate: Student-t noise with these degrees of freedom (steps no smooth model
+                              # fits weigh little); .inf: Gaussian noise (the exact conjugate model);
+                              # null: the env config's (env.noise_dof: 4 unless it says otherwise)
 normalise: true               # models on inputs and targets scaled by the first period's statistics
 likelihood: ess               # ess: in effective samples (the log predictive over the integrated autocorrelation
                               # time of the per-step ratios); episode: mean over an episode's windows, summed
@@ -35,8 +36,9 @@ candidate_fit_epochs: 1       # mlp: passes fitting the candidate to part of the
 holdout: 0.5                  # fraction of exploration episodes the expansion test is judged on
 explore_episodes: null        # uniform-policy batches of m episodes per period, for inference only;
                               # null: the env config's (env.explore_episodes: 1 navigation, 3 locomotion)
-explore: uniform              # exploration's behaviour policy: uniform (the paper) | policy (the last
-                              # trained) | mixed (half the episodes each)
+explore: null                 # exploration's behaviour policy: uniform (the paper) | policy (the last
+                              # trained) | mixed (half the episodes each) | frozen (a fixed snapshot);
+                              # null: the env config's (env.explore: uniform unless it says otherwise)
 new_policy_init: from_best    # a new cluster's policy: from_best | from_last | random
 start: compare                # cluster: start each period from the cluster's policy (the paper);
                               # compare: one batch with it and one with the last-trained policy, start from the better

@@ -13,7 +13,7 @@ from __future__ import annotations
 import inspect
 import json
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 import torch
 from torchrl.envs import EnvBase, TransformedEnv
@@ -85,7 +85,9 @@ class LLIRL(LifelongMethod):
         explore_episodes: exploration batches (of ``m`` episodes) per period; ``None`` takes the
             environment config's ``explore_episodes``.
         explore: the behaviour policy of the exploration: ``"uniform"`` (the paper),
-            ``"policy"`` (the policy trained last) or ``"mixed"`` (half the episodes each).
+            ``"policy"`` (the policy trained last), ``"mixed"`` (half the episodes each) or
+            ``"frozen"`` (see :class:`ExplorationPolicy`); ``None`` takes the environment
+            config's ``explore`` (``"uniform"`` unless it says otherwise).
         new_policy_init: ``"from_best"``, ``"from_last"`` or ``"random"``.
         start: ``"cluster"`` (the paper: every period starts from the chosen cluster's policy)
             or ``"compare"`` (one batch with it and one with the policy trained last; the period
@@ -104,6 +106,8 @@ class LLIRL(LifelongMethod):
         **mixture_settings: the chosen mixture's own settings (``zeta``, ``likelihood``,
             ``normalise``, ...; ``model_hidden`` is the MLPs' ``hidden``), passed to it as they
             are; those of the other mixture kind are ignored, unknown ones refused.
+            ``noise_dof=None`` (or left out) takes the environment config's ``noise_dof``
+            (``4`` unless it says otherwise; ``inf`` is Gaussian noise).
     """
 
     name = "llirl"
@@ -115,7 +119,7 @@ class LLIRL(LifelongMethod):
         window: int = 1,
         model: str | None = None,
         explore_episodes: int | None = None,
-        explore: ExploreMode = "uniform",
+        explore: ExploreMode | None = None,
         new_policy_init: NewPolicyInit = "from_best",
         start: StartMode = "compare",
         keep_optimizer_state: bool = True,
@@ -139,7 +143,7 @@ class LLIRL(LifelongMethod):
         self.window = int(window)
         self.model = model
         self.explore_episodes = None if explore_episodes is None else int(explore_episodes)
-        self.explore = explore
+        self.explore: ExploreMode | None = explore
         self.new_policy_init = new_policy_init
         self.start = start
         self.keep_optimizer_state = bool(keep_optimizer_state)
@@ -153,6 +157,10 @@ class LLIRL(LifelongMethod):
         self.kind = check_model(kind, "env.model")
         if self.explore_episodes is None:
             self.explore_episodes = run.info.explore_episodes
+        if self.explore is None:
+            self.explore = cast(ExploreMode, run.info.explore)  # refused by the explorer if bad
+        if self.mixture_kind == "conjugate" and self.mixture_settings.get("noise_dof") is None:
+            self.mixture_settings["noise_dof"] = run.info.noise_dof
         seed = run.info.seed
         dims = (
             self.window * (env.obs_dim + env.act_dim),

@@ -138,8 +138,9 @@ class ConjugateEnvMixture(nn.Module):
         noise_dof: Student-t noise with these degrees of freedom (a Gaussian whose precision
             each sample scales, found by reweighting; see :meth:`_robust_weights`): a step no
             smooth model fits, a wall, a clipped state, weighs almost nothing instead of
-            inflating the noise estimate until real differences vanish. ``None``: Gaussian
-            noise, the exact conjugate model. Defaults to ``4.0``.
+            inflating the noise estimate until real differences vanish. ``None`` or ``inf``
+            (the t-distribution's limit): Gaussian noise, the exact conjugate model. Defaults
+            to ``4.0``.
         normalise: inputs and targets scaled by the first period's statistics. Defaults to
             ``True``.
         generator: draws the random features.
@@ -187,7 +188,9 @@ class ConjugateEnvMixture(nn.Module):
         self.choose_precision = prior_precision is None
         self.prior_precision = 1.0 if prior_precision is None else float(prior_precision)
         self.min_sigma = float(min_sigma)
-        self.noise_dof = None if noise_dof is None else float(noise_dof)
+        # Student-t with infinite degrees of freedom is the Gaussian: both spell it
+        dof = None if noise_dof is None else float(noise_dof)
+        self.noise_dof = None if dof is None or math.isinf(dof) else dof
         self.device = torch.device(device)
         generator = generator if generator is not None else torch.Generator().manual_seed(0)
         self.features = RandomFeatures(

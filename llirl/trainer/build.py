@@ -44,7 +44,7 @@ from llirl.transforms.task_schedule import TaskSchedule
 #: The ``schedule`` keys that describe a generated sequence (:class:`SequenceSpec`).
 SEQUENCE_KEYS = tuple(f.name for f in dataclasses.fields(SequenceSpec))
 #: Keys of an environment node that are not constructor arguments.
-ENV_META_KEYS = ("name", "model", "explore_episodes")
+ENV_META_KEYS = ("name", "model", "explore_episodes", "explore", "noise_dof")
 
 
 def instantiate_node(
@@ -183,6 +183,16 @@ def build_actor(
     return actor.to(env.device)
 
 
+#: The env config's settings for the methods: (its key, the :class:`RunInfo` field, the type);
+#: a key the env config leaves out keeps :class:`RunInfo`'s default.
+_ENV_FOR_METHODS: tuple[tuple[str, str, Callable[[Any], Any]], ...] = (
+    ("model", "env_model", str),
+    ("explore_episodes", "explore_episodes", int),
+    ("explore", "explore", str),
+    ("noise_dof", "noise_dof", float),
+)
+
+
 def run_info(cfg: DictConfig) -> RunInfo:
     """The plain settings methods read (:class:`~llirl.methods.base.RunInfo`)."""
     max_norm = cfg.learner.get("max_grad_norm")
@@ -194,9 +204,12 @@ def run_info(cfg: DictConfig) -> RunInfo:
         episodes=int(cfg.train.episodes),
         gamma=float(cfg.learner.get("gamma", 0.99)),
         max_grad_norm=None if max_norm is None else float(max_norm),
-        env_model=str(cfg.env.get("model", "g1")),
-        explore_episodes=int(cfg.env.get("explore_episodes", 1)),
         settings=settings,
+        **{
+            field: cast(cfg.env[key])
+            for key, field, cast in _ENV_FOR_METHODS
+            if cfg.env.get(key) is not None
+        },
     )
 
 

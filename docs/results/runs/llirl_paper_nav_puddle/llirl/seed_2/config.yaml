@@ -16,7 +16,7 @@ method:
   window: 1
   sigma: 0.25
   min_sigma: 0.05
-  noise_dof: 4.0
+  noise_dof: null
   normalise: true
   likelihood: ess
   temperature: 1.0
@@ -35,7 +35,7 @@ method:
   candidate_fit_epochs: 1
   holdout: 0.5
   explore_episodes: null
-  explore: uniform
+  explore: policy
   new_policy_init: from_best
   start: compare
   keep_optimizer_state: true
