@@ -244,19 +244,25 @@ def test_the_method_schemas_default_to_the_yaml(method, schema):
 
 def test_llirl_and_its_default_mixture_default_to_the_method_config():
     """``LLIRL(...)`` and ``ConjugateEnvMixture(...)`` built by hand default to what
-    ``method=llirl`` runs (the keys they take)."""
+    ``method=llirl`` runs (the keys they take); a key the method config leaves to the env config
+    (``null``) defaults in the mixture to what an env config that sets nothing gives."""
     import inspect
 
     from llirl.methods import LLIRL
+    from llirl.methods.base import RunInfo
     from llirl.mixture import ConjugateEnvMixture
 
     node = OmegaConf.load(CONF / "method" / "llirl.yaml")
     settings = OmegaConf.to_container(node, resolve=False)
-    for cls in (LLIRL, ConjugateEnvMixture):
+    params = inspect.signature(LLIRL.__init__).parameters
+    assert params["explore"].default is None and settings["explore"] is None
+    assert RunInfo.explore == "uniform"
+    mixture_settings = dict(settings, noise_dof=RunInfo.noise_dof)
+    for cls, expected in ((LLIRL, settings), (ConjugateEnvMixture, mixture_settings)):
         params = inspect.signature(cls.__init__).parameters
-        shared = [k for k in settings if k in params and k not in ("self",)]
+        shared = [k for k in expected if k in params and k not in ("self",)]
         assert shared, cls
         for key in shared:
             default = params[key].default
             default = list(default) if isinstance(default, tuple) else default
-            assert default == settings[key], (cls.__name__, key, default, settings[key])
+            assert default == expected[key], (cls.__name__, key, default, expected[key])
