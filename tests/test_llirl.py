@@ -166,7 +166,7 @@ def test_hooks_on_a_stock_torchrl_trainer():
     mixture = EnvModelMixture(16, 4, hidden=(64, 64), generator=torch.Generator().manual_seed(0))
     library = PolicyLibrary()
     explorer = EpisodeCollector(env, UniformPolicy(-0.1, 0.1, 2))
-    inference = ClusterInferenceHook(mixture, library, actor, explorer, model="g1",
+    inference = ClusterInferenceHook(mixture, library, actor, explorer, model="g1", window=4,
                                      optimizer=optimizer, state=state)  # fmt: skip
     inference.register(trainer)
     PolicyWriteBackHook(library, actor, optimizer).register(trainer)
@@ -332,18 +332,47 @@ def test_the_graft_is_a_third_start_candidate(tmp_path):
 
 
 def test_the_start_rule_with_a_graft():
-    from llirl.methods.llirl_hooks import _start_with_graft
+    from llirl.methods.start_rule import StartRule
+
+    rule = StartRule()
 
     def scores(own, last, graft, se=1.0):
         return {"cluster": (own, se), "last": (last, se), "graft": (graft, se)}
 
     # revisits: the better of last and graft, unless the own policy beats it by sqrt(2) s.e.
-    assert _start_with_graft(scores(-9.0, -12.0, -11.0), expanded=False) == "cluster"
-    assert _start_with_graft(scores(-9.0, -12.0, -11.0, se=2.0), expanded=False) == "graft"
-    assert _start_with_graft(scores(-20.0, -12.0, -13.0), expanded=False) == "last"
+    assert rule.choose(scores(-9.0, -12.0, -11.0), expanded=False) == "cluster"
+    assert rule.choose(scores(-9.0, -12.0, -11.0, se=2.0), expanded=False) == "graft"
+    assert rule.choose(scores(-20.0, -12.0, -13.0), expanded=False) == "last"
     # new clusters: the graft too must beat the last policy by one combined s.e.
-    assert _start_with_graft(scores(-20.0, -12.0, -11.0), expanded=True) == "last"
-    assert _start_with_graft(scores(-20.0, -12.0, -10.0), expanded=True) == "graft"
+    assert rule.choose(scores(-20.0, -12.0, -11.0), expanded=True) == "last"
+    assert rule.choose(scores(-20.0, -12.0, -10.0), expanded=True) == "graft"
+    # the cluster equal to the running policy is not scored: the better of last and graft
+    assert rule.choose({"last": (-12.0, 1.0), "graft": (-11.9, 1.0)}, expanded=False) == "graft"
+
+
+def test_the_start_rule_without_a_graft_and_its_one_tie_rule():
+    """Hand values: se 1 each, so "clearly" is a lead above sqrt(2) = 1.414; every tie keeps
+    the running (last) policy."""
+    from llirl.methods.start_rule import StartRule
+
+    rule = StartRule()
+
+    def scores(own, last, se=1.0):
+        return {"cluster": (own, se), "last": (last, se)}
+
+    assert rule.choose(scores(-11.9, -12.0), expanded=False) == "cluster"  # the better
+    assert rule.choose(scores(-12.0, -12.0), expanded=False) == "last"  # a tie
+    assert rule.choose(scores(-10.7, -12.0), expanded=True) == "last"  # 1.3 < 1.414
+    assert rule.choose(scores(-10.5, -12.0), expanded=True) == "cluster"  # 1.5 > 1.414
+    assert rule.choose(scores(-10.5, -12.0), expanded=True) == "cluster"
+    assert rule.choose({"last": (-12.0, 1.0)}, expanded=True) == "last"
+    wide = StartRule(margin=2.0)  # a lead above 2.83
+    assert wide.choose(scores(-10.5, -12.0), expanded=True) == "last"
+    assert wide.choose(scores(-9.0, -12.0), expanded=True) == "cluster"
+    with pytest.raises(ValueError, match="scores must hold 'last'"):
+        rule.choose({"cluster": (-1.0, 0.0)}, expanded=False)
+    with pytest.raises(ValueError, match="margin must be finite and >= 0"):
+        StartRule(margin=-1.0)
 
 
 def test_a_frozen_explorer_keeps_the_first_periods_policy_and_counts_its_steps(tmp_path):

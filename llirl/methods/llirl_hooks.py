@@ -28,6 +28,7 @@ from llirl.collectors.episodes import EpisodeCollector, episode_returns
 from llirl.collectors.layout import MASK_KEY, as_episodes, require_keys
 from llirl.errors import NumericalError
 from llirl.methods.library import OptimizerShare, PolicyLibrary
+from llirl.methods.start_rule import START_CANDIDATES, StartRule
 from llirl.mixture.mixture import InferenceResult, Mixture
 from llirl.mixture.models import WINDOW_KEYS, build_windows, check_model
 from llirl.periods.hooks import PeriodClock
@@ -58,24 +59,6 @@ def exploration_windows(
         eps.append(ep + offset)
         offset += episodes.shape[0]
     return torch.cat(xs), torch.cat(ys), torch.cat(eps), steps
-
-
-def _beats(a: tuple[float, float], b: tuple[float, float]) -> bool:
-    """Whether return ``a = (mean, se)`` is above ``b`` by more than one combined s.e."""
-    return a[0] > b[0] + math.hypot(a[1], b[1])
-
-
-def _start_with_graft(scores: dict[str, tuple[float, float]], expanded: bool) -> str:
-    """The start among the last policy, the graft and (when it differs from the live policy)
-    the cluster's own, from their ``(mean return, s.e.)`` (see
-    :meth:`ClusterInferenceHook._choose_start`)."""
-    last, graft = scores["last"], scores["graft"]
-    if expanded:
-        keep = "graft" if _beats(graft, last) else "last"
-    else:
-        keep = "graft" if graft[0] > last[0] else "last"
-    own = scores.get("cluster")
-    return "cluster" if own is not None and _beats(own, scores[keep]) else keep
 
 
 class PolicyComparison:
@@ -136,7 +119,8 @@ class ClusterInferenceHook(TrainerHookBase):
     Keyword Args:
         model: the environment-model form, ``"g1"``, ``"g2"`` or ``"g3"`` (any other name is
             refused here, as is a ``library.shared`` name that ``actor`` lacks).
-        window: ``h``, steps per model sample. Defaults to ``4``.
+        window: ``h``, steps per model sample. Defaults to ``1``, as ``method=llirl`` (the paper:
+            ``4``).
         explore_batches: exploration batches (of ``m`` episodes) per period. Defaults to ``1``.
         new_policy_init: the policy of a new cluster (with the optimiser state it was trained
             with, when copied): a copy of the old cluster with the highest
@@ -144,7 +128,7 @@ class ClusterInferenceHook(TrainerHookBase):
             weights (``"random"``). Defaults to ``"from_best"``.
         comparison: with it, when the chosen cluster's policy is not the one trained last, one
             batch of each is run and the period starts from the one with the higher return (for
-            a new cluster, clearly higher; see :meth:`_choose_start`); the cluster still receives
+            a new cluster, clearly higher; see ``start_rule``); the cluster still receives
             the trained policy at the period's end. A library should not cost more than it
             gives: the policy CA would continue with stays a candidate. Its episodes count in
             ``env_steps``. ``None``: always the cluster's policy (the paper).
@@ -152,6 +136,9 @@ class ClusterInferenceHook(TrainerHookBase):
             comparison: the cluster's policy with these entries from the policy trained last
             (with ``["mean_net.0", "mean_net.2", "log_std"]``, the cluster's output layer on the
             trunk trained last). Defaults to none.
+        start_rule: how the comparison's scores choose the start. Defaults to
+            :class:`~llirl.methods.start_rule.StartRule` with a margin of one combined standard
+            error.
         action_bounds: ``(low, high)`` the environment clips actions to; the models see the
             clipped actions (see :func:`~llirl.mixture.build_windows`).
         optimizer: the learner's optimiser, whose state follows the policies (see
@@ -170,12 +157,13 @@ class ClusterInferenceHook(TrainerHookBase):
         explorer: EpisodeCollector | BaseCollector | Callable[[], TensorDictBase],
         *,
         model: str,
-        window: int = 4,
+        window: int = 1,
         explore_batches: int = 1,
         new_policy_init: NewPolicyInit = "from_best",
         action_bounds: tuple[float, float] | None = None,
         comparison: PolicyComparison | None = None,
         graft: Sequence[str] = (),
+        start_rule: StartRule | None = None,
         optimizer: torch.optim.Optimizer | None = None,
         state: LifelongState | None = None,
         generator: torch.Generator | None = None,
@@ -205,6 +193,7 @@ class ClusterInferenceHook(TrainerHookBase):
         self.action_bounds = action_bounds
         self.comparison = comparison
         self.graft = tuple(graft)
+        self.start_rule = StartRule() if start_rule is None else start_rule
         self.optimizer, self.state, self.generator = optimizer, state, generator
         self.on_result = on_result
         self.mask_key = mask_key
@@ -262,21 +251,9 @@ class ClusterInferenceHook(TrainerHookBase):
         self, cluster: int, last: int | None, expanded: bool
     ) -> tuple[str, list[float] | None, int]:
         """``("cluster" | "last" | "graft", [return of the cluster's, of the last policy (, of
-        the graft)], env steps)``.
-
-        Without a graft: a revisited cluster starts from the better of its policy and the last
-        one; a new cluster's own policy is only a copy of another environment's, so it is taken
-        only when its return is higher by more than one combined standard error; in doubt the
-        last policy goes on, as CA's would.
-
-        With a graft (the cluster's policy with the ``graft`` entries from the last policy: its
-        own output layer on the trunk trained last), the last policy and the graft both carry
-        on the trunk that has learned in every period, and one batch's return does not show
-        what that trunk is worth to the rest of the period: the cluster's own policy, which
-        would set the trunk back to the one it was trained with, is taken only when it beats
-        the better of the two by more than one combined standard error (and, on a new cluster,
-        the graft only when it beats the last policy by as much).
-        """
+        the graft)], env steps)``: one batch with each candidate, the choice by
+        :class:`~llirl.methods.start_rule.StartRule` (the graft: the cluster's policy with the
+        ``graft`` entries from the last policy)."""
         if self.comparison is None or last is None:
             return "cluster", None, 0
         live = self.actor.state_dict()
@@ -292,7 +269,7 @@ class ClusterInferenceHook(TrainerHookBase):
             return "cluster", None, 0
         scores: dict[str, tuple[float, float]] = {}
         steps = 0
-        for name in ("cluster", "last", "graft"):  # this order: the comparison's draws
+        for name in START_CANDIDATES:  # this order: the comparison's draws
             policy = live if name == "last" else candidates.get(name)
             if policy is not None:
                 mean, se, more = self.comparison.mean_return(policy)
@@ -301,10 +278,7 @@ class ClusterInferenceHook(TrainerHookBase):
         returns = [scores.get("cluster", scores["last"])[0], scores["last"][0]]
         if "graft" in scores:
             returns.append(scores["graft"][0])
-            return _start_with_graft(scores, expanded), returns, steps
-        own, last_policy = scores["cluster"], scores["last"]
-        wins = _beats(own, last_policy) if expanded else own[0] >= last_policy[0]
-        return ("cluster" if wins else "last"), returns, steps
+        return self.start_rule.choose(scores, expanded=expanded), returns, steps
 
     def on_period_start(self, period: int) -> None:
         start = time.perf_counter()
