@@ -70,6 +70,7 @@ def test_default_command_runs_llirl_with_full_sizes(tmp_path):
     assert summary["status"] == "complete" and len(summary["assignments"]) == 3
 
 
+@pytest.mark.slow
 def test_all_five_methods_in_one_sweep(tmp_path):
     env = {**os.environ, "LLIRL_CACHE_DIR": str(tmp_path / "cache")}
     proc = subprocess.run(

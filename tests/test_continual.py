@@ -14,6 +14,7 @@ import torch
 from llirl.envs.navigation import NavigationEnv
 from llirl.envs.sequences import SequenceSpec, generate_tasks
 from llirl.envs.tasks import GoalTaskSampler, UniformTaskSampler
+from llirl.errors import ConfigError
 from llirl.report.continual import (
     backward_transfer,
     cluster_quality,
@@ -85,14 +86,22 @@ def test_a_tasks_file_may_carry_a_label_column(tmp_path):
      ("schedule.kind=zigzag", "schedule.kind"), ("schedule.order=up", "schedule.order"),
      ("schedule.block=0", "schedule.block"), ("eval.every=-1", "eval.every")],
 )  # fmt: skip
-def test_bad_schedule_settings_exit_2_naming_them(tmp_path, override, key):
+def test_bad_schedule_settings_are_refused_naming_them(tmp_path, override, key):
+    cfg = compose_config(*TINY, "schedule=recurring", override)
+    with pytest.raises(ConfigError) as info:
+        build_run(cfg, tmp_path / "run")
+    assert info.value.key == key and key in str(info.value)
+
+
+def test_a_bad_schedule_setting_exits_2_naming_it(tmp_path):
+    """The command's side of the refusals above: exit status 2, the setting named."""
     proc = subprocess.run(
-        [sys.executable, "-m", "pipelines.lifelong", *TINY, "schedule=recurring", override,
-         f"hydra.run.dir={tmp_path}"],
+        [sys.executable, "-m", "pipelines.lifelong", *TINY, "schedule=recurring",
+         "schedule.kind=zigzag", f"hydra.run.dir={tmp_path}"],
         cwd=ROOT, capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert proc.returncode == 2, proc.stderr[-2000:]
-    assert key in proc.stderr
+    assert "schedule.kind" in proc.stderr
 
 
 def test_a_label_column_that_is_not_integer_is_refused(tmp_path):

@@ -70,7 +70,7 @@ def test_llirl_runs_on_each_variant(tmp_path, name):
     assert np.isfinite(np.load(tmp_path / "returns.npy")).all()
 
 
-@pytest.mark.parametrize("gl", [None, "egl"])
+@pytest.mark.parametrize("gl", [None, pytest.param("egl", marks=pytest.mark.slow)])
 def test_headless_with_mujoco_gl_unset_or_egl(gl):
     import os
     import subprocess

@@ -36,7 +36,8 @@ def test_example_runs_and_its_claims_hold(script):
     assert CLAIMS[script.name] in _run(script)
 
 
-@pytest.mark.parametrize("kind", ["serial", pytest.param("parallel", marks=pytest.mark.slow)])
+@pytest.mark.slow  # the example itself runs in the default suite (above), on one env
+@pytest.mark.parametrize("kind", ["serial", "parallel"])
 def test_stock_parts_example_on_batched_envs(kind):
     """A SerialEnv / ParallelEnv of 4 Pendulums, the task carried in the reset tensordict."""
     out = _run(ROOT / "docs" / "examples" / "llirl_on_stock_parts.py", kind)

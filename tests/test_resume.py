@@ -72,7 +72,16 @@ def comparable(run_dir: Path) -> tuple[np.ndarray, dict]:
     return np.load(run_dir / "returns.npy"), summary
 
 
-@pytest.mark.parametrize("method", sorted(METHOD))
+#: Each method's kill-and-resume runs in the slow suite; CA and LLIRL (whose hooks hold the most
+#: state) in the default one too.
+_RESUME_BY_DEFAULT = ("ca", "llirl")
+
+
+@pytest.mark.parametrize(
+    "method",
+    [m if m in _RESUME_BY_DEFAULT else pytest.param(m, marks=pytest.mark.slow)
+     for m in sorted(METHOD)],
+)  # fmt: skip
 def test_sigkill_anywhere_then_resume_is_bit_identical(tmp_path, method):
     ref = tmp_path / "ref"
     proc = start(ref, *METHOD[method])
