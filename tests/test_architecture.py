@@ -242,15 +242,16 @@ def test_the_method_schemas_default_to_the_yaml(method, schema):
         assert defaults[key] == value, (method, key, defaults[key], value)
 
 
-def test_llirl_and_its_default_mixture_default_to_the_method_config():
-    """``LLIRL(...)`` and ``ConjugateEnvMixture(...)`` built by hand default to what
-    ``method=llirl`` runs (the keys they take); a key the method config leaves to the env config
-    (``null``) defaults in the mixture to what an env config that sets nothing gives."""
+def test_llirl_and_both_mixtures_default_to_the_method_config():
+    """``LLIRL(...)``, ``EnvModelMixture(...)`` and ``MLPEnvMixture(...)`` built by hand default
+    to what ``method=llirl`` (``method.mixture=mlp``) runs (the keys they take; the MLPs'
+    ``hidden`` is ``model_hidden``); a key the method config leaves to the env config (``null``)
+    defaults in the mixture to what an env config that sets nothing gives."""
     import inspect
 
     from llirl.methods import LLIRL
     from llirl.methods.base import RunInfo
-    from llirl.mixture import ConjugateEnvMixture
+    from llirl.mixture import EnvModelMixture, MLPEnvMixture
 
     node = OmegaConf.load(CONF / "method" / "llirl.yaml")
     settings = OmegaConf.to_container(node, resolve=False)
@@ -258,7 +259,9 @@ def test_llirl_and_its_default_mixture_default_to_the_method_config():
     assert params["explore"].default is None and settings["explore"] is None
     assert RunInfo.explore == "uniform"
     mixture_settings = dict(settings, noise_dof=RunInfo.noise_dof)
-    for cls, expected in ((LLIRL, settings), (ConjugateEnvMixture, mixture_settings)):
+    mlp_settings = dict(settings, hidden=settings["model_hidden"])
+    for cls, expected in ((LLIRL, settings), (EnvModelMixture, mixture_settings),
+                          (MLPEnvMixture, mlp_settings)):  # fmt: skip
         params = inspect.signature(cls.__init__).parameters
         shared = [k for k in expected if k in params and k not in ("self",)]
         assert shared, cls

@@ -8,7 +8,7 @@ import torch
 from sklearn.metrics import adjusted_rand_score
 
 from llirl.collectors import EpisodeCollector
-from llirl.mixture import ConjugateEnvMixture, build_windows
+from llirl.mixture import EnvModelMixture, build_windows
 from llirl.policies import UniformPolicy
 
 POWERS = (0.0015, 0.0030, 0.0045)
@@ -64,7 +64,7 @@ def test_stock_mountain_car_with_its_own_999_step_episodes(seed):
     PeriodClock(state, schedule).register(trainer)
     IterationRecorder(state).register(trainer)
     library = PolicyLibrary()
-    inference = ClusterInferenceHook(ConjugateEnvMixture(3, 2), library, actor, explorer,
+    inference = ClusterInferenceHook(EnvModelMixture(3, 2), library, actor, explorer,
                                      model="g2", window=1, optimizer=optimizer, state=state,
                                      action_bounds=(-1.0, 1.0))  # fmt: skip
     inference.register(trainer)
@@ -99,7 +99,7 @@ def test_locomotion_target_velocities_recurring(robot):
             episodes = torch.cat([p[2] + 16 * i for i, p in enumerate(parts)])
             if mixture is None:
                 models = torch.Generator().manual_seed(seed)
-                mixture = ConjugateEnvMixture(x.shape[1], 1, generator=models)
+                mixture = EnvModelMixture(x.shape[1], 1, generator=models)
             found.append(mixture.infer(x, y, episodes).cluster)
         assert mixture is not None and mixture.num_clusters in (3, 4), found
         assert adjusted_rand_score(truth, found) >= 0.8, (seed, found)

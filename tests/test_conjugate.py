@@ -9,15 +9,15 @@ import pytest
 import torch
 from sklearn.metrics import adjusted_rand_score
 
-from llirl.mixture import ConjugateEnvMixture
+from llirl.mixture import EnvModelMixture
 from llirl.mixture.conjugate import LENGTHSCALES, PRIOR_PRECISIONS
 
 
-def _linear_mixture(**kwargs) -> ConjugateEnvMixture:
+def _linear_mixture(**kwargs) -> EnvModelMixture:
     """Features [1, x] only, raw units, Gaussian noise: small enough to check by hand."""
     kwargs = {"num_features": 0, "normalise": False, "lengthscale": 1.0, "noise_dof": None,
               "prior_precision": 0.5, "min_sigma": 0.3, **kwargs}  # fmt: skip
-    return ConjugateEnvMixture(1, 1, **kwargs)
+    return EnvModelMixture(1, 1, **kwargs)
 
 
 def _student_t_log_density(phi: torch.Tensor, y: torch.Tensor, alpha: float, b0: float) -> float:
@@ -79,7 +79,7 @@ def test_recurring_tasks_are_found_and_zeta_sets_the_number():
     slopes = [1.0, -1.0, 0.3]
     counts = []
     for zeta in (0.0, 1e-9, math.inf):
-        mix = ConjugateEnvMixture(2, 1, zeta=zeta, generator=torch.Generator().manual_seed(0))
+        mix = EnvModelMixture(2, 1, zeta=zeta, generator=torch.Generator().manual_seed(0))
         found = [mix.infer(*_task_data(slopes[k], seed=t)).cluster for t, k in enumerate(truth)]
         counts.append(mix.num_clusters)
         if zeta == 1e-9:
@@ -88,7 +88,7 @@ def test_recurring_tasks_are_found_and_zeta_sets_the_number():
 
 
 def test_score_changes_nothing_and_state_round_trips():
-    mix = ConjugateEnvMixture(2, 1, generator=torch.Generator().manual_seed(0))
+    mix = EnvModelMixture(2, 1, generator=torch.Generator().manual_seed(0))
     with pytest.raises(ValueError, match="no cluster yet"):
         mix.score(*_task_data(1.0, 0)[:2])
     for t, slope in enumerate((1.0, -1.0, 1.0)):
@@ -97,7 +97,7 @@ def test_score_changes_nothing_and_state_round_trips():
     result = mix.score(*_task_data(-1.0, seed=9))
     assert result.cluster == 1 and sum(result.posterior) == pytest.approx(1.0)
     assert all(torch.equal(v, mix.state_dict()[k]) for k, v in state.items())
-    other = ConjugateEnvMixture(2, 1, generator=torch.Generator().manual_seed(5))
+    other = EnvModelMixture(2, 1, generator=torch.Generator().manual_seed(5))
     other.load_state_dict(mix.state_dict())
     batch = _task_data(0.3, seed=11)
     assert torch.equal(other.log_likelihood(*batch), mix.log_likelihood(*batch))
@@ -108,16 +108,16 @@ def test_score_changes_nothing_and_state_round_trips():
 
 def test_the_first_period_chooses_the_hyperparameters_by_evidence():
     x, y, ep = _task_data(1.0, seed=0)
-    mix = ConjugateEnvMixture(2, 1, generator=torch.Generator().manual_seed(0))
+    mix = EnvModelMixture(2, 1, generator=torch.Generator().manual_seed(0))
     mix.infer(x, y, ep)
     chosen = mix.log_marginal(*mix._statistics(x, y))
     for lengthscale in LENGTHSCALES:
         for precision in PRIOR_PRECISIONS:
-            probe = ConjugateEnvMixture(2, 1, lengthscale=lengthscale, prior_precision=precision,
+            probe = EnvModelMixture(2, 1, lengthscale=lengthscale, prior_precision=precision,
                                         generator=torch.Generator().manual_seed(0))  # fmt: skip
             probe.x_norm.fit(x), probe.y_norm.fit(y)
             assert float(probe.log_marginal(*probe._statistics(x, y))) <= float(chosen) + 1e-9
-    fixed = ConjugateEnvMixture(2, 1, lengthscale=0.7, prior_precision=3.0)
+    fixed = EnvModelMixture(2, 1, lengthscale=0.7, prior_precision=3.0)
     fixed.infer(x, y, ep)
     assert float(fixed.features.lengthscale) == 0.7 and fixed.prior_precision == 3.0
 
@@ -134,13 +134,13 @@ def test_the_first_period_chooses_the_hyperparameters_by_evidence():
 )
 def test_bad_batches_are_refused_by_name(x, y, error, match):
     with pytest.raises(error, match=match):
-        ConjugateEnvMixture(2, 1).infer(x, y)
+        EnvModelMixture(2, 1).infer(x, y)
 
 
 def test_other_float_dtypes_are_cast():
     x, y, ep = _task_data(1.0, seed=0)
-    a = ConjugateEnvMixture(2, 1).infer(x.double(), y.double(), ep)
-    b = ConjugateEnvMixture(2, 1).infer(x, y, ep)
+    a = EnvModelMixture(2, 1).infer(x.double(), y.double(), ep)
+    b = EnvModelMixture(2, 1).infer(x, y, ep)
     assert a.log_likelihood == b.log_likelihood
 
 
@@ -182,7 +182,7 @@ def test_puddle_layouts_are_told_apart_when_the_explorer_meets_them(seed):
     actions rarely meet a puddle, and the learner's policy moves from period to period)."""
     truth = [0, 1, 2, 0, 1, 2, 2, 0, 1]
     g = torch.Generator().manual_seed(seed)
-    mix = ConjugateEnvMixture(4, 2, likelihood="sum", generator=torch.Generator().manual_seed(seed))
+    mix = EnvModelMixture(4, 2, likelihood="sum", generator=torch.Generator().manual_seed(seed))
     found = [mix.infer(*_directed_episodes(k, g)).cluster for k in truth]
     assert adjusted_rand_score(truth, found) == 1.0, found
     assert mix.num_clusters == 3
@@ -227,11 +227,11 @@ def test_long_episodes_of_a_stock_env_cluster_and_the_cut_does_not_matter(seed):
     data = [_mountain_car(_POWERS[k], 1000, g) for k in _CAR_TRUTH]
     decisions = []
     for episodes in (torch.zeros(1000, dtype=torch.long), torch.arange(1000) // 100):
-        mix = ConjugateEnvMixture(3, 2, generator=torch.Generator().manual_seed(seed))
+        mix = EnvModelMixture(3, 2, generator=torch.Generator().manual_seed(seed))
         decisions.append([mix.infer(x, y, episodes).cluster for x, y in data])
     assert decisions[0] == decisions[1]
     assert adjusted_rand_score(_CAR_TRUTH, decisions[0]) == 1.0, decisions[0]
-    gaussian = ConjugateEnvMixture(3, 2, likelihood="episode", noise_dof=None, zeta=1e-9,
+    gaussian = EnvModelMixture(3, 2, likelihood="episode", noise_dof=None, zeta=1e-9,
                                    generator=torch.Generator().manual_seed(seed))  # fmt: skip
     assert {gaussian.infer(x, y).cluster for x, y in data} == {0}  # the earlier default
 
@@ -257,7 +257,7 @@ def test_student_t_noise_gives_a_step_no_model_fits_almost_no_weight():
 
 
 def test_absorb_adds_to_one_cluster_without_counting_a_period():
-    mix = ConjugateEnvMixture(2, 1, generator=torch.Generator().manual_seed(0))
+    mix = EnvModelMixture(2, 1, generator=torch.Generator().manual_seed(0))
     for t, slope in enumerate((1.0, -1.0)):
         mix.infer(*_task_data(slope, seed=t))
     counts, prior = mix.count.clone(), mix.prior.log_prior().clone()
@@ -276,7 +276,7 @@ def test_effective_samples_count_a_repeated_step_once():
     second = _task_data(-1.0, seed=1, n=400)
 
     def evidence(likelihood: str, repeat: int) -> float:
-        mix = ConjugateEnvMixture(
+        mix = EnvModelMixture(
             2,
             1,
             likelihood=likelihood,

@@ -12,7 +12,7 @@ from torchrl.trainers import Trainer
 from llirl.collectors import EpisodeCollector
 from llirl.envs import NavigationEnv
 from llirl.methods import ClusterInferenceHook, PolicyLibrary
-from llirl.mixture import ConjugateEnvMixture
+from llirl.mixture import EnvModelMixture
 from llirl.objectives import ReinforceLoss
 from llirl.periods import IterationRecorder, LifelongState, PeriodClock
 from llirl.policies import GaussianMLPActor, UniformPolicy
@@ -82,7 +82,7 @@ def inference_hook(library: PolicyLibrary, **kwargs) -> ClusterInferenceHook:
     actor = GaussianMLPActor(2, 2, hidden=(8,))
     explorer = EpisodeCollector(env, UniformPolicy(-0.1, 0.1, 2))
     settings = {"model": "g1", "window": 1, **kwargs}
-    return ClusterInferenceHook(ConjugateEnvMixture(4, 1), library, actor, explorer, **settings)
+    return ClusterInferenceHook(EnvModelMixture(4, 1), library, actor, explorer, **settings)
 
 
 def test_a_model_name_typo_is_refused_at_construction():

@@ -15,7 +15,7 @@ from torchrl.trainers import DefaultOptimizationStepper, Trainer
 from llirl.collectors import EpisodeCollector
 from llirl.envs import NavigationEnv
 from llirl.methods import ClusterInferenceHook, PolicyLibrary, PolicyWriteBackHook
-from llirl.mixture import ConjugateEnvMixture, EnvModelMixture, build_windows
+from llirl.mixture import EnvModelMixture, MLPEnvMixture, build_windows
 from llirl.objectives import ReinforceLoss
 from llirl.periods import IterationRecorder, LifelongState, PeriodClock
 from llirl.policies import GaussianMLPActor, UniformPolicy
@@ -103,7 +103,7 @@ def test_a_stock_gym_environment_with_recurring_gravity():
         batch.set(("collector", "mask"), torch.ones(batch.shape, dtype=torch.bool))
         x, y, episodes = build_windows(batch, "g2", 1, action_bounds=(-2.0, 2.0))
         if mixture is None:
-            mixture = ConjugateEnvMixture(x.shape[1], y.shape[1])
+            mixture = EnvModelMixture(x.shape[1], y.shape[1])
         found.append(mixture.infer(x, y, episodes).cluster)
     assert adjusted_rand_score(truth, found) >= 0.8, found
 
@@ -163,7 +163,15 @@ def test_hooks_on_a_stock_torchrl_trainer():
     state = LifelongState(num_periods=3, iterations=2)
     PeriodClock(state, schedule).register(trainer)
     IterationRecorder(state).register(trainer)
-    mixture = EnvModelMixture(16, 4, hidden=(64, 64), generator=torch.Generator().manual_seed(0))
+    mixture = MLPEnvMixture(
+        16,
+        4,
+        hidden=(64, 64),
+        generator=torch.Generator().manual_seed(0),
+        zeta=1.0,
+        likelihood="sum",
+        normalise=False,
+    )  # the paper's; fmt: skip
     library = PolicyLibrary()
     explorer = EpisodeCollector(env, UniformPolicy(-0.1, 0.1, 2))
     inference = ClusterInferenceHook(mixture, library, actor, explorer, model="g1", window=4,
@@ -278,7 +286,7 @@ def test_zeta_sets_the_number_of_clusters_on_iid_goals():
         periods.append(build_windows(explorer.rollout(), "g1", 1))
     counts = []
     for zeta in [*zetas, 1e-9]:
-        mixture = ConjugateEnvMixture(4, 1, zeta=zeta, generator=torch.Generator().manual_seed(2))
+        mixture = EnvModelMixture(4, 1, zeta=zeta, generator=torch.Generator().manual_seed(2))
         for x, y, episodes in periods:
             mixture.infer(x, y, episodes)
         counts.append(mixture.num_clusters)
@@ -413,9 +421,9 @@ def test_every_named_variant_runs_as_its_page_says(tmp_path, variant):
     starts = {rec["start"] for rec in r.method.records}
     if variant == "llirl_trunk":
         assert r.method.library.shared  # the trunk and log_std stay in the live actor
-        assert isinstance(r.method.mixture, ConjugateEnvMixture)
-    else:  # the paper's MLP models, window 4, always the cluster's own policy
         assert isinstance(r.method.mixture, EnvModelMixture)
+    else:  # the paper's MLP models, window 4, always the cluster's own policy
+        assert isinstance(r.method.mixture, MLPEnvMixture)
         assert r.method.window == 4 and starts == {"cluster"}
     if variant == "llirl_literal":
         assert r.method.mixture.candidate_fit_epochs == 0  # the candidate as initialised

@@ -9,7 +9,7 @@ import torch
 from tensordict import TensorDict
 from torch import nn
 
-from llirl.mixture import CRPPrior, EnvModelMixture, build_windows
+from llirl.mixture import CRPPrior, MLPEnvMixture, build_windows
 
 
 def probs(crp: CRPPrior) -> list[float]:
@@ -59,6 +59,10 @@ def test_crp_state_round_trip():
     assert torch.equal(other.log_prior(), crp.log_prior())
 
 
+#: The paper's settings of the MLP mixture (its defaults are method=llirl's).
+PAPER = {"zeta": 1.0, "likelihood": "sum", "normalise": False}
+
+
 class Constant(nn.Module):
     def __init__(self, value: list[float]) -> None:
         super().__init__()
@@ -68,7 +72,7 @@ class Constant(nn.Module):
         return self.value.expand(x.shape[0], -1)
 
 
-def _with_models(mix: EnvModelMixture, *models: nn.Module) -> EnvModelMixture:
+def _with_models(mix: MLPEnvMixture, *models: nn.Module) -> MLPEnvMixture:
     for m in models:
         mix._add(m)  # type: ignore[arg-type]
     return mix
@@ -81,23 +85,23 @@ def test_log_likelihood_by_hand():
     # squared errors to the constant prediction (0, 0): 1, 0, 0.5
     per_sample = [-se / (2 * sigma**2) - math.log(2 * math.pi * sigma**2) for se in (1, 0, 0.5)]
     raw = {"normalise": False}
-    mix = _with_models(EnvModelMixture(1, 2, sigma=sigma, likelihood="sum", **raw),
+    mix = _with_models(MLPEnvMixture(1, 2, sigma=sigma, likelihood="sum", **raw),
                        Constant([0.0, 0.0]), Constant([1.0, 0.0]))  # fmt: skip
     assert mix.log_likelihood(x, y)[0].item() == pytest.approx(sum(per_sample))
     mean = _with_models(
-        EnvModelMixture(1, 2, sigma=sigma, likelihood="mean", temperature=2.0, **raw),
+        MLPEnvMixture(1, 2, sigma=sigma, likelihood="mean", temperature=2.0, **raw),
         Constant([0.0, 0.0]),
     )
     assert mean.log_likelihood(x, y)[0].item() == pytest.approx(2.0 * sum(per_sample) / 3)
     # "episode": the mean over each episode's samples, summed over episodes
-    episode = _with_models(EnvModelMixture(1, 2, sigma=sigma, likelihood="episode", **raw),
+    episode = _with_models(MLPEnvMixture(1, 2, sigma=sigma, likelihood="episode", **raw),
                            Constant([0.0, 0.0]))  # fmt: skip
     got = episode.log_likelihood(x, y, torch.tensor([0, 0, 7]))[0].item()
     assert got == pytest.approx((per_sample[0] + per_sample[1]) / 2 + per_sample[2])
 
 
 def test_batches_are_checked_and_cast():
-    mix = _with_models(EnvModelMixture(3, 2), Constant([0.0, 0.0]))
+    mix = _with_models(MLPEnvMixture(3, 2), Constant([0.0, 0.0]))
     with pytest.raises(ValueError, match="in_dim=3"):
         mix.log_likelihood(torch.zeros(4, 2), torch.zeros(4, 2))
     with pytest.raises(ValueError, match="out_dim=2"):
@@ -111,7 +115,7 @@ def test_batches_are_checked_and_cast():
 
 
 def test_score_changes_nothing():
-    mix = EnvModelMixture(2, 1, hidden=(16,), generator=torch.Generator().manual_seed(0))
+    mix = MLPEnvMixture(2, 1, hidden=(16,), generator=torch.Generator().manual_seed(0), **PAPER)
     with pytest.raises(ValueError, match="no cluster yet"):
         mix.score(*_data(0.0)[:2])
     mix.infer(*_data(0.0))
@@ -123,7 +127,7 @@ def test_score_changes_nothing():
 
 
 def test_posterior_by_hand_and_in_log_space():
-    mix = EnvModelMixture(1, 1)
+    mix = MLPEnvMixture(1, 1)
     log_lik = torch.tensor([-1000.0, -1001.0])
     log_prior = torch.log(torch.tensor([0.25, 0.75]))
     post = mix.posterior(log_lik, log_prior)
@@ -163,9 +167,9 @@ def _data(offset: float, n: int = 256, seed: int = 0):
 
 
 def test_em_expands_for_new_data_and_retrieves_old_clusters():
-    mix = EnvModelMixture(
+    mix = MLPEnvMixture(
         2, 1, hidden=(32,), model_lr=0.01, model_epochs=5, candidate_fit_epochs=5,
-        generator=torch.Generator().manual_seed(0),
+        generator=torch.Generator().manual_seed(0), **PAPER,
     )  # fmt: skip
     first = mix.infer(*_data(0.0, seed=0))
     assert first.expanded and first.cluster == 0 and mix.num_clusters == 1
@@ -179,10 +183,10 @@ def test_em_expands_for_new_data_and_retrieves_old_clusters():
 
 def test_mixture_state_round_trip():
     gen = torch.Generator().manual_seed(0)
-    mix = EnvModelMixture(2, 1, hidden=(16,), generator=gen)
+    mix = MLPEnvMixture(2, 1, hidden=(16,), generator=gen, **PAPER)
     mix.infer(*_data(0.0))
     mix.infer(*_data(3.0, seed=1))
-    other = EnvModelMixture(2, 1, hidden=(16,))
+    other = MLPEnvMixture(2, 1, hidden=(16,), **PAPER)
     other.load_state_dict(mix.state_dict())
 
     x, y, _ = _data(1.0, seed=5)

@@ -4,7 +4,7 @@ Everything here is torchrl's: ``GymEnv("Pendulum-v1")`` (no subclass: gravity is
 small function), a ``Collector`` with its default batches, ``ClipPPOLoss`` with a critic, one
 ``Adam`` over actor and critic, a stock ``Trainer``. What llirl adds is the period structure
 (``TaskSchedule``, ``PeriodClock``, ``IterationRecorder``) and LLIRL itself
-(``ConjugateEnvMixture``, ``ClusterInferenceHook``, ``PolicyLibrary``, ``PolicyWriteBackHook``).
+(``EnvModelMixture``, ``ClusterInferenceHook``, ``PolicyLibrary``, ``PolicyWriteBackHook``).
 
 The script checks what it claims and fails loudly otherwise:
 
@@ -33,7 +33,7 @@ from torchrl.objectives import ClipPPOLoss
 from torchrl.trainers import Trainer
 
 from llirl.methods import ClusterInferenceHook, PolicyLibrary, PolicyWriteBackHook
-from llirl.mixture import ConjugateEnvMixture
+from llirl.mixture import EnvModelMixture
 from llirl.periods import IterationRecorder, LifelongState, PeriodClock
 from llirl.transforms import TaskFromReset, TaskSchedule
 
@@ -96,7 +96,7 @@ def main(kind: str = "gym") -> None:
     IterationRecorder(state).register(trainer)
     library = PolicyLibrary()  # swaps the actor and only the actor's share of Adam's state
     # g2: one step (cos, sin, angular velocity, torque) -> the next observation
-    inference = ClusterInferenceHook(ConjugateEnvMixture(4, 3), library, actor, explorer,
+    inference = ClusterInferenceHook(EnvModelMixture(4, 3), library, actor, explorer,
                                      model="g2", window=1, optimizer=optimizer, state=state,
                                      action_bounds=(-2.0, 2.0))  # fmt: skip
     inference.register(trainer)

@@ -11,7 +11,7 @@ from torchrl.trainers import DefaultOptimizationStepper, Trainer
 from llirl.collectors import EpisodeCollector
 from llirl.envs import NavigationEnv
 from llirl.methods import ClusterInferenceHook, PolicyLibrary, PolicyWriteBackHook
-from llirl.mixture import ConjugateEnvMixture
+from llirl.mixture import EnvModelMixture
 from llirl.objectives import ReinforceLoss
 from llirl.periods import IterationRecorder, LifelongState, PeriodClock
 from llirl.policies import GaussianMLPActor, UniformPolicy
@@ -41,7 +41,7 @@ IterationRecorder(state).register(trainer)
 
 # The environment model g1 reads one step (s, a) = 4 numbers and predicts its reward. The
 # mixture's defaults (normalised data, evidence in episodes, zeta = 1e-9) need no tuning here.
-mixture = ConjugateEnvMixture(4, 1)
+mixture = EnvModelMixture(4, 1)
 library = PolicyLibrary()
 explorer = EpisodeCollector(env, UniformPolicy(-0.1, 0.1, 2))
 inference = ClusterInferenceHook(

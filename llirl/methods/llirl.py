@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import inspect
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, cast
 
 import torch
@@ -36,8 +36,9 @@ from llirl.methods.llirl_hooks import (
     PolicyWriteBackHook,
     exploration_windows,
 )
-from llirl.mixture.conjugate import ConjugateEnvMixture
-from llirl.mixture.mixture import EnvModelMixture, InferenceResult
+from llirl.mixture.conjugate import EnvModelMixture
+from llirl.mixture.mixture import InferenceResult, MixtureBase
+from llirl.mixture.mlp import MLPEnvMixture
 from llirl.mixture.models import check_model, output_dim
 from llirl.periods import metrics as names
 from llirl.policies.exploration import ExplorationPolicy
@@ -46,11 +47,16 @@ from llirl.rundir import CLUSTERS_FILE
 from llirl.seeding import make_generator
 
 RECORDS_FILE = CLUSTERS_FILE
+#: The mixture families, by ``method.mixture``.
+MIXTURE_FAMILIES: dict[str, Callable[..., MixtureBase]] = {
+    "conjugate": EnvModelMixture,
+    "mlp": MLPEnvMixture,
+}
 #: LLIRL's settings named differently from the mixture's argument they set.
 _MIXTURE_NAMES = {"model_hidden": "hidden"}
 
 
-def _settings_for(mixture_class: type, settings: dict[str, Any]) -> dict[str, Any]:
+def _settings_for(mixture_class: Callable[..., Any], settings: dict[str, Any]) -> dict[str, Any]:
     """The settings that ``mixture_class`` takes, by its own argument names.
 
     The mixture settings of the ``llirl`` config reach the mixture unchanged: their defaults and
@@ -58,12 +64,12 @@ def _settings_for(mixture_class: type, settings: dict[str, Any]) -> dict[str, An
     other mixture kind (``num_features`` for the MLPs, say) do not apply and are left out.
     """
 
-    def arguments(cls: type) -> set[str]:
+    def arguments(cls: Callable[..., Any]) -> set[str]:
         return set(inspect.signature(cls).parameters)
 
     accepted = arguments(mixture_class)
     renamed = {_MIXTURE_NAMES.get(k, k): v for k, v in settings.items()}
-    known = arguments(ConjugateEnvMixture) | arguments(EnvModelMixture)
+    known = set().union(*(arguments(cls) for cls in MIXTURE_FAMILIES.values()))
     unknown = sorted(set(renamed) - known - {"in_dim", "out_dim"})
     if unknown:
         raise TypeError(f"unknown LLIRL settings {unknown}")
@@ -78,8 +84,8 @@ class LLIRL(LifelongMethod):
 
     Keyword Args:
         mixture: the environment models: ``"conjugate"`` (Bayesian linear regression on random
-            features, exact online posterior; :class:`ConjugateEnvMixture`) or ``"mlp"`` (the
-            paper's MLPs trained by EM; :class:`EnvModelMixture`).
+            features, exact online posterior; :class:`~llirl.mixture.EnvModelMixture`) or
+            ``"mlp"`` (the paper's MLPs trained by EM; :class:`~llirl.mixture.MLPEnvMixture`).
         window: ``h``, consecutive steps per environment-model sample.
         model: environment-model form (``g1``/``g2``/``g3``); ``None`` takes the env config's.
         explore_episodes: exploration batches (of ``m`` episodes) per period; ``None`` takes the
@@ -138,7 +144,7 @@ class LLIRL(LifelongMethod):
             explore_episodes=explore_episodes,
         )
         self.mixture_kind = mixture
-        mixture_class = ConjugateEnvMixture if mixture == "conjugate" else EnvModelMixture
+        mixture_class = MIXTURE_FAMILIES[mixture]
         self.mixture_settings = _settings_for(mixture_class, mixture_settings)
         self.window = int(window)
         self.model = model
@@ -167,8 +173,7 @@ class LLIRL(LifelongMethod):
             self.window * output_dim(kind, env.obs_dim),
         )
         models = make_generator(seed, "models")
-        self.mixture: EnvModelMixture | ConjugateEnvMixture
-        mixture_class = ConjugateEnvMixture if self.mixture_kind == "conjugate" else EnvModelMixture
+        mixture_class = MIXTURE_FAMILIES[self.mixture_kind]
         self.mixture = mixture_class(
             *dims, generator=models, device=env.device, **self.mixture_settings
         )
@@ -214,7 +219,7 @@ class LLIRL(LifelongMethod):
     ) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
         """The period-start inference without its side effects: uniform exploration of ``env``
         (its noise from ``generator``), the most probable existing cluster by
-        :meth:`~llirl.mixture.ConjugateEnvMixture.score` (which changes nothing), and that
+        :meth:`~llirl.mixture.MixtureBase.score` (which changes nothing), and that
         cluster's policy. Before the first cluster: the current policy."""
         if not len(self.library):
             return super().evaluation_policy(env, generator)

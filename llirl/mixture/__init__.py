@@ -1,23 +1,32 @@
-"""The infinite mixture of environment models: CRP prior, models, online EM."""
+"""The infinite mixture of environment models: CRP prior, models, online EM.
+
+:class:`EnvModelMixture` is the one LLIRL uses (Bayesian models on random features, an exact
+online posterior); :class:`MLPEnvMixture` holds the paper's MLPs trained by EM. Both build on
+:class:`MixtureBase` and satisfy the :class:`Mixture` protocol the LLIRL hooks need.
+"""
 
 from typing import TYPE_CHECKING
 
 from llirl._lazy import lazy_exports
 
 if TYPE_CHECKING:
-    from llirl.mixture.conjugate import ConjugateEnvMixture, RandomFeatures
+    from llirl.mixture.conjugate import ConjugateEnvMixture, EnvModelMixture, RandomFeatures
     from llirl.mixture.crp import CRPPrior
     from llirl.mixture.loss import MixtureMStepLoss
-    from llirl.mixture.mixture import EnvModelMixture, InferenceResult, ScoreResult
+    from llirl.mixture.mixture import InferenceResult, Mixture, MixtureBase, ScoreResult
+    from llirl.mixture.mlp import MLPEnvMixture
     from llirl.mixture.models import MODEL_KINDS, EnvModel, build_windows, output_dim
 
 _EXPORTS = {
     "CRPPrior": "llirl.mixture.crp",
     "ConjugateEnvMixture": "llirl.mixture.conjugate",
     "EnvModel": "llirl.mixture.models",
-    "EnvModelMixture": "llirl.mixture.mixture",
+    "EnvModelMixture": "llirl.mixture.conjugate",
     "InferenceResult": "llirl.mixture.mixture",
+    "MLPEnvMixture": "llirl.mixture.mlp",
     "MODEL_KINDS": "llirl.mixture.models",
+    "Mixture": "llirl.mixture.mixture",
+    "MixtureBase": "llirl.mixture.mixture",
     "MixtureMStepLoss": "llirl.mixture.loss",
     "RandomFeatures": "llirl.mixture.conjugate",
     "ScoreResult": "llirl.mixture.mixture",
@@ -31,6 +40,9 @@ __all__ = [
     "EnvModel",
     "EnvModelMixture",
     "InferenceResult",
+    "MLPEnvMixture",
+    "Mixture",
+    "MixtureBase",
     "MixtureMStepLoss",
     "RandomFeatures",
     "ScoreResult",

@@ -1,4 +1,4 @@
-"""``ConjugateEnvMixture``: the infinite mixture with Bayesian environment models, exact and online.
+"""``EnvModelMixture``: the infinite mixture with Bayesian environment models, exact and online.
 
 Each cluster's environment model is a Bayesian linear regression on one fixed feature map shared
 by all clusters (a constant, the normalised inputs, and random Fourier features of them), with a
@@ -35,17 +35,8 @@ from torch import nn
 
 from llirl.choices import LikelihoodMode, check_settings
 from llirl.errors import NumericalError
-from llirl.mixture.crp import CRPPrior
 from llirl.mixture.information import integrated_time
-from llirl.mixture.mixture import (
-    MIN_POSTERIOR,
-    InferenceResult,
-    ScoreResult,
-    check_batch,
-    normalise_log,
-    score_batch,
-)
-from llirl.mixture.normaliser import Normaliser
+from llirl.mixture.mixture import MIN_POSTERIOR, InferenceResult, MixtureBase, check_batch
 
 #: The candidates of the feature lengthscale and the prior precision that are not given: the pair
 #: with the largest marginal likelihood of the first period's data is kept for the run.
@@ -104,8 +95,10 @@ class RandomFeatures(nn.Module):
         return torch.cat([ones, z, waves], dim=-1)
 
 
-class ConjugateEnvMixture(nn.Module):
-    """A growing library of Bayesian environment models with a CRP prior.
+class EnvModelMixture(MixtureBase):
+    """A growing library of Bayesian environment models with a CRP prior: the mixture LLIRL
+    uses (``method.mixture: conjugate``), with the defaults ``method=llirl`` runs on an env
+    config that sets nothing of its own.
 
     Args:
         in_dim: model input width, ``h * (obs_dim + act_dim)``.
@@ -174,16 +167,12 @@ class ConjugateEnvMixture(nn.Module):
         generator: torch.Generator | None = None,
         device: str | torch.device = "cpu",
     ) -> None:
-        super().__init__()
-        check_settings(likelihood=likelihood, temperature=temperature, lengthscale=lengthscale,
-                       prior_precision=prior_precision, min_sigma=min_sigma, noise_dof=noise_dof,
-                       num_features=num_features, zeta=zeta)  # fmt: skip
-        for name, count in (("in_dim", in_dim), ("out_dim", out_dim)):
-            if int(count) < 1:
-                raise ValueError(f"{name} must be >= 1, got {count}")
-        self.in_dim, self.out_dim = int(in_dim), int(out_dim)
-        self.likelihood_mode = likelihood
-        self.temperature = float(temperature)
+        super().__init__(in_dim, out_dim, zeta=zeta, likelihood=likelihood,
+                         temperature=temperature, hard_counts=hard_counts, normalise=normalise,
+                         device=device)  # fmt: skip
+        check_settings(lengthscale=lengthscale, prior_precision=prior_precision,
+                       min_sigma=min_sigma, noise_dof=noise_dof,
+                       num_features=num_features)  # fmt: skip
         self.choose_lengthscale = lengthscale is None
         self.choose_precision = prior_precision is None
         self.prior_precision = 1.0 if prior_precision is None else float(prior_precision)
@@ -191,14 +180,10 @@ class ConjugateEnvMixture(nn.Module):
         # Student-t with infinite degrees of freedom is the Gaussian: both spell it
         dof = None if noise_dof is None else float(noise_dof)
         self.noise_dof = None if dof is None or math.isinf(dof) else dof
-        self.device = torch.device(device)
         generator = generator if generator is not None else torch.Generator().manual_seed(0)
         self.features = RandomFeatures(
             in_dim, num_features, 1.0 if lengthscale is None else lengthscale, generator=generator
         )
-        self.prior = CRPPrior(zeta, hard_counts=hard_counts)
-        self.x_norm = Normaliser(self.in_dim, enabled=normalise)
-        self.y_norm = Normaliser(self.out_dim, enabled=normalise)
         f, d = self.features.out_dim, self.out_dim
         f64 = torch.float64
         self.register_buffer("count", torch.zeros(0, dtype=f64))
@@ -424,10 +409,6 @@ class ConjugateEnvMixture(nn.Module):
         times = integrated_time(torch.cat([ratios, per_sample[-1:]]), episodes)
         return raw / times.max(), times.tolist()
 
-    def posterior(self, log_likelihood: torch.Tensor, log_prior: torch.Tensor) -> torch.Tensor:
-        """The posterior over clusters (eq. 16), normalised by log-sum-exp."""
-        return normalise_log(log_likelihood.to(torch.float64) + log_prior.to(torch.float64))
-
     @torch.no_grad()
     def log_likelihood(
         self, x: torch.Tensor, y: torch.Tensor, episodes: torch.Tensor | None = None
@@ -440,13 +421,6 @@ class ConjugateEnvMixture(nn.Module):
         stats = self._sums(phi, yn, weight)
         log_lik, _ = self._in_units(self._predictive(stats), phi, yn, episodes, weight)
         return log_lik[: self.num_clusters]
-
-    def score(
-        self, x: torch.Tensor, y: torch.Tensor, episodes: torch.Tensor | None = None
-    ) -> ScoreResult:
-        """Which existing cluster a batch looks like, without changing the mixture (see
-        :func:`~llirl.mixture.mixture.score_batch`)."""
-        return score_batch(self, x, y, episodes)
 
     def noise_std(self) -> torch.Tensor:
         """Each cluster's posterior-mean noise std, averaged over outputs (normalised units)."""
@@ -611,3 +585,9 @@ class ConjugateEnvMixture(nn.Module):
 
     def set_extra_state(self, state: dict[str, Any]) -> None:
         self.prior_precision = float(state["prior_precision"])
+
+
+#: The name this mixture had before it became the default ``EnvModelMixture`` (0.1.0 code).
+ConjugateEnvMixture = EnvModelMixture
+
+__all__ = ["ConjugateEnvMixture", "EnvModelMixture", "RandomFeatures"]
