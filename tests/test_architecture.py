@@ -152,6 +152,10 @@ def test_no_function_is_longer_than_60_lines():
 
 
 def test_the_method_registry_matches_conf_method():
+    from llirl.choices import METHOD_NAMES
+    from llirl.report.paper import METHOD_ORDER, PAPER_METHODS
+
+    assert tuple(METHODS) == METHOD_NAMES == METHOD_ORDER == tuple(PAPER_METHODS)
     configs = {p.stem for p in (CONF / "method").glob("*.yaml")}
     assert configs == set(METHODS) | set(LLIRL_VARIANTS)
     for name in METHODS:

@@ -19,7 +19,7 @@ progress: false               # sweeps run unattended: summary.json and the logg
 hydra:
   sweeper:
     params:
-      method: llirl,ca,robust,adaptive,maml
+      method: ca,robust,adaptive,maml,llirl
   sweep:
     dir: multirun/${hydra.runtime.choices.experiment}/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.runtime.choices.method}/seed_${seed}  # sweeping more keys? add them here

@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import importlib
 
-#: ``method=`` name -> the class it builds, in the order of the paper's tables.
+#: ``method=`` name -> the class it builds, in the order of the paper's tables
+#: (:data:`~llirl.choices.METHOD_NAMES`, which a test holds it to).
 METHODS: dict[str, str] = {
-    "llirl": "llirl.methods.llirl.LLIRL",
     "ca": "llirl.methods.ca.ContinualAdaptation",
     "robust": "llirl.methods.robust.Robust",
     "adaptive": "llirl.methods.adaptive.Adaptive",
     "maml": "llirl.methods.maml.MAML",
+    "llirl": "llirl.methods.llirl.LLIRL",
 }
 #: Configs of LLIRL with other settings, each documented in docs/methods/llirl.md.
 LLIRL_VARIANTS: tuple[str, ...] = (
