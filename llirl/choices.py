@@ -29,10 +29,6 @@ EXPLORE_MODES: tuple[str, ...] = ("uniform", "policy", "mixed", "frozen")
 START_MODES: tuple[str, ...] = ("cluster", "compare")
 NEW_POLICY_INITS: tuple[str, ...] = ("from_best", "from_last", "random")
 #: The task sequences of ``schedule.kind`` and the orders of ``schedule.order``.
-#: The methods ``method=<name>`` selects, in the order of the paper's tables (baselines, then
-#: LLIRL): the registry (``llirl.methods.registry``), the presets' sweeps and the report's rows
-#: all follow it.
-METHOD_NAMES: tuple[str, ...] = ("ca", "robust", "adaptive", "maml", "llirl")
 SCHEDULE_KINDS: tuple[str, ...] = ("iid", "recurring", "cyclic", "blocks", "drift")
 SCHEDULE_ORDERS: tuple[str, ...] = ("random", "cyclic")
 

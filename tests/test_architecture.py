@@ -152,10 +152,9 @@ def test_no_function_is_longer_than_60_lines():
 
 
 def test_the_method_registry_matches_conf_method():
-    from llirl.choices import METHOD_NAMES
-    from llirl.report.paper import METHOD_ORDER, PAPER_METHODS
+    from llirl.report.paper import METHOD_ORDER
 
-    assert tuple(METHODS) == METHOD_NAMES == METHOD_ORDER == tuple(PAPER_METHODS)
+    assert tuple(m for m in METHODS if m in METHOD_ORDER) == METHOD_ORDER  # the paper's order
     configs = {p.stem for p in (CONF / "method").glob("*.yaml")}
     assert configs == set(METHODS) | set(LLIRL_VARIANTS)
     for name in METHODS:
@@ -273,3 +272,57 @@ def test_llirl_and_both_mixtures_default_to_the_method_config():
             default = params[key].default
             default = list(default) if isinstance(default, tuple) else default
             assert default == expected[key], (cls.__name__, key, default, expected[key])
+
+
+TOY_METHOD = '''
+"""A toy method: every period restarts from the policy the run began with."""
+import copy
+
+from llirl.methods.base import LifelongMethod
+
+
+class Restart(LifelongMethod):
+    name = "restart"
+
+    def __init__(self, *, keep_log_std: bool = False) -> None:
+        super().__init__()
+        self.keep_log_std = keep_log_std
+        self.starts = 0
+
+    def setup(self, run) -> None:
+        super().setup(run)
+        self.initial = copy.deepcopy(run.actor.state_dict())
+
+    def on_period_start(self, period: int) -> None:
+        state = dict(self.initial)
+        if self.keep_log_std:
+            state["log_std"] = self.run.actor.state_dict()["log_std"]
+        self.run.actor.load_state_dict(state)
+        self.starts += 1
+'''
+
+
+def test_a_new_method_is_a_module_and_a_config(tmp_path, monkeypatch):
+    """What docs/architecture.md says adding a method takes: its module and its
+    ``conf/method/<name>.yaml`` run it (the docs page and the registry entry are for the docs and
+    for the tests that go over every method; a schema and ranges are optional)."""
+    import shutil
+
+    from hydra import compose, initialize_config_dir
+
+    from llirl.trainer import build_run
+    from tests.conftest import TINY
+
+    (tmp_path / "toy_restart.py").write_text(TOY_METHOD)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    conf = tmp_path / "conf"
+    shutil.copytree(CONF, conf)
+    (conf / "method" / "restart.yaml").write_text(
+        "_target_: toy_restart.Restart\nname: restart\nkeep_log_std: false\n"
+    )
+    with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=[*TINY, "method=restart"])
+    run = build_run(cfg, tmp_path / "run")
+    summary = run.train()
+    assert run.method.starts == 2 and summary["status"] == "complete"
+    assert summary["method"] == "restart"

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import importlib
 
-#: ``method=`` name -> the class it builds, in the order of the paper's tables
-#: (:data:`~llirl.choices.METHOD_NAMES`, which a test holds it to).
+#: ``method=`` name -> the class it builds; the paper's methods first, in the order of its tables
+#: (the report's, ``llirl.report.paper.PAPER_METHODS``; a test holds the two together).
 METHODS: dict[str, str] = {
     "ca": "llirl.methods.ca.ContinualAdaptation",
     "robust": "llirl.methods.robust.Robust",

@@ -11,8 +11,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from llirl.choices import METHOD_NAMES
-
 #: The paper's method names, keyed by the project's ``method.name``.
 PAPER_METHODS: dict[str, str] = {
     "ca": "CA",
@@ -23,7 +21,7 @@ PAPER_METHODS: dict[str, str] = {
 }
 
 #: The order of the paper's tables; methods not listed follow in alphabetical order.
-METHOD_ORDER: tuple[str, ...] = METHOD_NAMES
+METHOD_ORDER: tuple[str, ...] = tuple(PAPER_METHODS)
 
 #: What the paper calls each environment (its Types I-III and its locomotion tasks).
 ENV_TITLES: dict[str, str] = {

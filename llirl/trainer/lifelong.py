@@ -267,6 +267,18 @@ class LifelongRun:
     def train(self, on_iteration: Callable[[dict[str, float]], None] | None = None) -> Summary:
         """Runs the remaining periods and returns the final summary (also written to ``run_dir``).
 
+        The loop is torchrl's ``Trainer.train()``; the periods are cut out of its iterations by
+        the :class:`~llirl.periods.hooks.PeriodClock` (docs/architecture.md, "The path of one
+        period")::
+
+            for t in remaining periods:                  # PeriodClock
+                schedule.set_period(t)                   # task t on every row
+                on_period_start(t)  # phases: record, method (LLIRL: explore, infer, load policy)
+                for i in range(train.iterations):        # Trainer.train
+                    batch = collector.next()             # m complete episodes
+                    record the return; loss; optimiser step
+                on_period_end(t)    # record, method (LLIRL: write back), persist (checkpoint)
+
         After every period the run files and a checkpoint are written atomically (the
         ``persist`` phase, :class:`RunPersister`), so a run killed at any moment can be resumed
         (:meth:`resume`) from its last finished period. The run directory's lock is held
