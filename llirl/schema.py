@@ -112,75 +112,85 @@ class DMControlEnvSchema:
 
 @dataclass
 class CASchema:
-    _target_: str = "llirl.methods.ContinualAdaptation"
-    name: str = "ca"
+    """Types of ``conf/method/ca.yaml``, which holds every default (no value here)."""
+
+    _target_: str = MISSING
+    name: str = MISSING
 
 
 @dataclass
 class LLIRLSchema:
-    _target_: str = "llirl.methods.LLIRL"
-    name: str = "llirl"
-    zeta: float = 1e-9
-    mixture: str = "conjugate"
-    num_features: int = 256
-    lengthscale: Optional[float] = None  # noqa: UP045
-    prior_precision: Optional[float] = None  # noqa: UP045
-    window: int = 1
-    sigma: float = 0.25
-    min_sigma: float = 0.05
-    noise_dof: Optional[float] = None  # noqa: UP045
-    normalise: bool = True
-    likelihood: str = "ess"
-    temperature: float = 1.0
-    hard_counts: bool = False
-    model: Optional[str] = None  # noqa: UP045
-    model_hidden: list[int] = field(default_factory=lambda: [200, 200])
-    model_lr: float = 1e-3
-    model_optimizer: str = "adam"
-    model_batch_size: int = 32
-    model_epochs: int = 1
-    em_steps: int = 5
-    em_tol: float = 1e-3
-    candidate_init: str = "random"
-    candidate_fit_epochs: int = 1
-    holdout: float = 0.5
-    explore_episodes: Optional[int] = None  # noqa: UP045
-    explore: Optional[str] = None  # noqa: UP045
-    new_policy_init: str = "from_best"
-    start: str = "compare"
-    keep_optimizer_state: bool = True
-    shared: list[str] = field(default_factory=list)
-    graft: list[str] = field(default_factory=lambda: ["trunk", "log_std"])
+    """Types of ``conf/method/llirl.yaml``, which holds every default (no value here)."""
+
+    _target_: str = MISSING
+    name: str = MISSING
+    zeta: float = MISSING
+    mixture: str = MISSING
+    num_features: int = MISSING
+    lengthscale: Optional[float] = MISSING  # noqa: UP045
+    prior_precision: Optional[float] = MISSING  # noqa: UP045
+    window: int = MISSING
+    sigma: float = MISSING
+    min_sigma: float = MISSING
+    noise_dof: Optional[float] = MISSING  # noqa: UP045
+    normalise: bool = MISSING
+    likelihood: str = MISSING
+    temperature: float = MISSING
+    hard_counts: bool = MISSING
+    model: Optional[str] = MISSING  # noqa: UP045
+    model_hidden: list[int] = MISSING
+    model_lr: float = MISSING
+    model_optimizer: str = MISSING
+    model_batch_size: int = MISSING
+    model_epochs: int = MISSING
+    em_steps: int = MISSING
+    em_tol: float = MISSING
+    candidate_init: str = MISSING
+    candidate_fit_epochs: int = MISSING
+    holdout: float = MISSING
+    explore_episodes: Optional[int] = MISSING  # noqa: UP045
+    explore: Optional[str] = MISSING  # noqa: UP045
+    new_policy_init: str = MISSING
+    start: str = MISSING
+    keep_optimizer_state: bool = MISSING
+    shared: list[str] = MISSING
+    graft: list[str] = MISSING
 
 
 @dataclass
 class RobustSchema:
-    _target_: str = "llirl.methods.Robust"
-    name: str = "robust"
-    pretrain_iterations: int = 100
-    pretrain_cache: bool = True
-    pretrain_cache_dir: Optional[str] = None  # noqa: UP045
+    """Types of ``conf/method/robust.yaml``, which holds every default (no value here)."""
+
+    _target_: str = MISSING
+    name: str = MISSING
+    pretrain_iterations: int = MISSING
+    pretrain_cache: bool = MISSING
+    pretrain_cache_dir: Optional[str] = MISSING  # noqa: UP045
 
 
 @dataclass
 class AdaptiveSchema(RobustSchema):
-    _target_: str = "llirl.methods.Adaptive"
-    name: str = "adaptive"
-    history: int = 5
-    embed: int = 200
-    hidden: int = 200
+    """Types of ``conf/method/adaptive.yaml``, which holds every default (no value here)."""
+
+    _target_: str = MISSING
+    name: str = MISSING
+    history: int = MISSING
+    embed: int = MISSING
+    hidden: int = MISSING
 
 
 @dataclass
 class MAMLSchema(RobustSchema):
-    _target_: str = "llirl.methods.MAML"
-    name: str = "maml"
-    meta_batch: int = 16
-    inner_lr: float = 0.02
-    inner_steps: int = 1
-    inner_max_grad_norm: Optional[float] = 1.0  # noqa: UP045
-    first_order: bool = False
-    outer_lr: float = 1e-3
+    """Types of ``conf/method/maml.yaml``, which holds every default (no value here)."""
+
+    _target_: str = MISSING
+    name: str = MISSING
+    meta_batch: int = MISSING
+    inner_lr: float = MISSING
+    inner_steps: int = MISSING
+    inner_max_grad_norm: Optional[float] = MISSING  # noqa: UP045
+    first_order: bool = MISSING
+    outer_lr: float = MISSING
 
 
 @dataclass

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from omegaconf import OmegaConf
+from omegaconf import MISSING, OmegaConf
 
 from llirl.methods.registry import LLIRL_VARIANTS, METHODS, method_class
 from tests.conftest import CONF, ROOT
@@ -213,36 +213,24 @@ def test_the_docs_settings_tables_match_the_configs(method):
             assert written == _as_written(value), (key, written, value)
 
 
-def _schema_defaults(schema: type) -> dict[str, object]:
-    import dataclasses
-
-    out: dict[str, object] = {}
-    for f in dataclasses.fields(schema):
-        if f.default is not dataclasses.MISSING:
-            out[f.name] = f.default
-        elif f.default_factory is not dataclasses.MISSING:
-            out[f.name] = f.default_factory()
-    return out
-
-
 @pytest.mark.parametrize(
     ("method", "schema"),
     [("ca", "CASchema"), ("llirl", "LLIRLSchema"), ("robust", "RobustSchema"),
      ("adaptive", "AdaptiveSchema"), ("maml", "MAMLSchema")],
 )  # fmt: skip
-def test_the_method_schemas_default_to_the_yaml(method, schema):
-    """A setting's default is the same in ``conf/method/<name>.yaml`` and in its schema."""
+def test_the_method_schemas_type_the_yaml_and_hold_no_default(method, schema):
+    """One home per default: ``conf/method/<name>.yaml`` holds every value, its schema only the
+    types (every key of the yaml is a field, and no field has a value of its own)."""
+    import dataclasses
+
     import llirl.schema
 
     node = OmegaConf.load(CONF / "method" / f"{method}.yaml")
-    settings = {k: v for k, v in OmegaConf.to_container(node, resolve=False).items()
-                if k not in ("defaults", "_target_")}  # fmt: skip
-    defaults = _schema_defaults(getattr(llirl.schema, schema))
-    for key, value in settings.items():
-        assert key in defaults, (method, key)
-        if isinstance(value, str) and value.startswith("${"):
-            continue  # another key's value (e.g. ${train.iterations}): the yaml is its home
-        assert defaults[key] == value, (method, key, defaults[key], value)
+    settings = {k for k in OmegaConf.to_container(node, resolve=False) if k != "defaults"}
+    fields = {f.name: f for f in dataclasses.fields(getattr(llirl.schema, schema))}
+    assert settings == set(fields), settings ^ set(fields)
+    for f in fields.values():
+        assert f.default is MISSING and f.default_factory is dataclasses.MISSING, (schema, f.name)
 
 
 def test_llirl_and_both_mixtures_default_to_the_method_config():
