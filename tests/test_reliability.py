@@ -171,7 +171,9 @@ def test_checkpoint_keep_below_one_is_refused_naming_the_setting(value):
         compose_config(*RUN, "checkpoint.keep=1.5")
 
 
-@pytest.mark.parametrize("damage", ["truncated", "random bytes"])
+@pytest.mark.parametrize(
+    "damage", [pytest.param("truncated", marks=pytest.mark.slow), "random bytes"]
+)
 def test_a_damaged_newest_checkpoint_resumes_from_the_one_before_bit_identically(
     tmp_path, reference, damage
 ):

@@ -72,9 +72,9 @@ def comparable(run_dir: Path) -> tuple[np.ndarray, dict]:
     return np.load(run_dir / "returns.npy"), summary
 
 
-#: Each method's kill-and-resume runs in the slow suite; CA and LLIRL (whose hooks hold the most
+#: Each method's kill-and-resume runs in the slow suite; LLIRL's (whose hooks hold the most
 #: state) in the default one too.
-_RESUME_BY_DEFAULT = ("ca", "llirl")
+_RESUME_BY_DEFAULT = ("llirl",)
 
 
 @pytest.mark.parametrize(
