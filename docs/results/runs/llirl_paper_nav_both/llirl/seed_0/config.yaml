@@ -16,7 +16,7 @@ method:
   window: 1
   sigma: 0.25
   min_sigma: 0.05
-  noise_dof: 4.0
+  noise_dof: null
   normalise: true
   likelihood: ess
   temperature: 1.0
