@@ -83,4 +83,5 @@ def test_all_five_methods_in_one_sweep(tmp_path):
                  for i in range(len(METHODS))]  # fmt: skip
     assert [s["method"] for s in summaries] == list(METHODS)
     assert all(s["status"] == "complete" for s in summaries)
-    assert all(s["pretrain_env_steps"] > 0 for s in summaries[2:])
+    pretrained = [s for s in summaries if s["method"] in ("robust", "adaptive", "maml")]
+    assert len(pretrained) == 3 and all(s["pretrain_env_steps"] > 0 for s in pretrained)
