@@ -49,6 +49,7 @@ def run_dirs(sweep_dir: Path) -> list[Path]:
     return sorted(p.parent for p in sweep_dir.rglob("summary.json"))
 
 
+@pytest.mark.slow  # a sweep through the CLI runs in the default suite too (tests/test_cli.py)
 def test_joblib_sweep_runs_in_parallel_one_thread_each_then_reports(tmp_path):
     sweep_dir = tmp_path / "sweep"
     proc = sweep("hydra/launcher=joblib", "method=llirl,ca", "seed=0,1", PROBE,

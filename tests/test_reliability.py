@@ -423,6 +423,7 @@ def continue_killed_sweep(tmp_path: Path, *launcher: str, kill: list[str]) -> No
         assert contract_bytes(swept / name) == files
 
 
+@pytest.mark.slow  # killing and resuming one run is in the default suite (tests/test_resume.py)
 def test_a_killed_sweep_continues_with_one_command(tmp_path):
     # seed 1 is killed after its second period: 0 is done, 1 interrupted, 2 never started
     continue_killed_sweep(tmp_path, kill=[KILL, "+hydra.callbacks.kill.period=2",
