@@ -144,8 +144,8 @@ class LLIRL(LifelongMethod):
             explore_episodes=explore_episodes,
         )
         self.mixture_kind = mixture
-        mixture_class = MIXTURE_FAMILIES[mixture]
-        self.mixture_settings = _settings_for(mixture_class, mixture_settings)
+        self.mixture_class = MIXTURE_FAMILIES[mixture]
+        self.mixture_settings = _settings_for(self.mixture_class, mixture_settings)
         self.window = int(window)
         self.model = model
         self.explore_episodes = None if explore_episodes is None else int(explore_episodes)
@@ -173,8 +173,7 @@ class LLIRL(LifelongMethod):
             self.window * output_dim(kind, env.obs_dim),
         )
         models = make_generator(seed, "models")
-        mixture_class = MIXTURE_FAMILIES[self.mixture_kind]
-        self.mixture = mixture_class(
+        self.mixture = self.mixture_class(
             *dims, generator=models, device=env.device, **self.mixture_settings
         )
         self.library = PolicyLibrary(

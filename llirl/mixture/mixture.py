@@ -84,35 +84,6 @@ class Mixture(Protocol):
     ) -> ScoreResult: ...
 
 
-class _Scored(Protocol):
-    prior: CRPPrior
-
-    @property
-    def num_clusters(self) -> int: ...
-
-    def log_likelihood(
-        self, x: torch.Tensor, y: torch.Tensor, episodes: torch.Tensor | None = None
-    ) -> torch.Tensor: ...
-
-    def posterior(self, log_likelihood: torch.Tensor, log_prior: torch.Tensor) -> torch.Tensor: ...
-
-
-def score_batch(
-    mixture: _Scored, x: torch.Tensor, y: torch.Tensor, episodes: torch.Tensor | None = None
-) -> ScoreResult:
-    """The likelihood of a batch under each existing cluster, the posterior over them (the
-    CRP's new-cluster mass left out) and the most probable one; changes nothing.
-
-    Raises:
-        ValueError: the mixture has no cluster yet, or the batch has the wrong shape.
-    """
-    if not mixture.num_clusters:
-        raise ValueError("the mixture has no cluster yet: call infer() on a period first")
-    log_lik = mixture.log_likelihood(x, y, episodes)
-    posterior = mixture.posterior(log_lik, mixture.prior.log_prior()[: mixture.num_clusters])
-    return ScoreResult(log_lik.tolist(), posterior.tolist(), int(posterior.argmax()))
-
-
 def normalise_log(log_weights: torch.Tensor) -> torch.Tensor:
     """``softmax`` in float64: the posterior from log-prior plus log-likelihood."""
     w = log_weights.to(torch.float64)
@@ -236,9 +207,17 @@ class MixtureBase(nn.Module):
     def score(
         self, x: torch.Tensor, y: torch.Tensor, episodes: torch.Tensor | None = None
     ) -> ScoreResult:
-        """Which existing cluster a batch looks like, without changing the mixture (see
-        :func:`score_batch`)."""
-        return score_batch(self, x, y, episodes)
+        """The likelihood of a batch under each existing cluster, the posterior over them (the
+        CRP's new-cluster mass left out) and the most probable one; changes nothing.
+
+        Raises:
+            ValueError: the mixture has no cluster yet, or the batch has the wrong shape.
+        """
+        if not self.num_clusters:
+            raise ValueError("the mixture has no cluster yet: call infer() on a period first")
+        log_lik = self.log_likelihood(x, y, episodes)
+        posterior = self.posterior(log_lik, self.prior.log_prior()[: self.num_clusters])
+        return ScoreResult(log_lik.tolist(), posterior.tolist(), int(posterior.argmax()))
 
 
 __all__ = [
@@ -250,5 +229,4 @@ __all__ = [
     "check_batch",
     "episode_sum",
     "normalise_log",
-    "score_batch",
 ]
