@@ -193,31 +193,49 @@ def _check_choice(cfg: DictConfig, key: str, allowed: tuple[Any, ...]) -> None:
         raise ConfigError(key, f"must be one of {names}; got {value!r}")
 
 
-#: Range checks of the method settings, applied to the keys a method's config has.
 def _validate_method(cfg: DictConfig) -> None:
+    """Range checks of the method settings, applied to the keys a method's config has."""
     method = _get(cfg, "method")
-    for name, limits in RANGES.items():
-        if name in method:
-            key = f"method.{name}"
-            check_range(cfg, key, limits.test, limits.text, integer=limits.integer,
-                        optional=limits.nullable, infinite=limits.infinite)  # fmt: skip
-    for name, choices in CHOICES.items():
-        if name in method:
-            _check_choice(cfg, f"method.{name}", choices)
-    if "model_hidden" in method:
-        hidden = _get(cfg, "method.model_hidden")
-        if not OmegaConf.is_list(hidden) or not all(
-            isinstance(h, int) and not isinstance(h, bool) and h >= 1 for h in hidden
-        ):
-            raise ConfigError(
-                "method.model_hidden", f"must be a list of integers >= 1, got {hidden!r}"
-            )
+    _check_settings(cfg, "method", [str(k) for k in method if k != "mixture"])
     for key in ("shared", "graft"):
         if key not in method:
             continue
         names = _get(cfg, f"method.{key}")
         if not OmegaConf.is_list(names) or not all(isinstance(n, str) and n for n in names):
             raise ConfigError(f"method.{key}", f"must be a list of parameter names, got {names!r}")
+    if "mixture" in method:
+        _validate_mixture(cfg)
+
+
+def _check_settings(cfg: DictConfig, prefix: str, names: list[str]) -> None:
+    """The range and choice checks of :data:`RANGES` / :data:`CHOICES` on ``prefix.<name>``."""
+    for name in names:
+        key = f"{prefix}.{name}"
+        if name in RANGES:
+            limits = RANGES[name]
+            check_range(cfg, key, limits.test, limits.text, integer=limits.integer,
+                        optional=limits.nullable, infinite=limits.infinite)  # fmt: skip
+        if name in CHOICES:
+            _check_choice(cfg, key, CHOICES[name])
+
+
+def _validate_mixture(cfg: DictConfig) -> None:
+    """``method.mixture``: a family's node of the ``method/mixture`` group, its values in range."""
+    node = _get(cfg, "method.mixture")
+    if not isinstance(node, DictConfig):
+        raise ConfigError(
+            "method.mixture",
+            f"is a config group: choose the family with method/mixture={node} (conjugate | mlp)",
+        )
+    _check_settings(cfg, "method.mixture", [str(k) for k in node if k != "hidden"])
+    if "hidden" in node:
+        hidden = _get(cfg, "method.mixture.hidden")
+        if not OmegaConf.is_list(hidden) or not all(
+            isinstance(h, int) and not isinstance(h, bool) and h >= 1 for h in hidden
+        ):
+            raise ConfigError(
+                "method.mixture.hidden", f"must be a list of integers >= 1, got {hidden!r}"
+            )
 
 
 def resolve_num_periods(cfg: DictConfig, file_rows: int | None) -> int:
@@ -241,34 +259,75 @@ def resolve_num_periods(cfg: DictConfig, file_rows: int | None) -> int:
 
 
 #: The config groups whose option names are checked before Hydra composes (``experiment``: the
-#: presets of ``conf/experiment/``, chosen with ``+experiment=<name>``).
-CHOICE_GROUPS = ("env", "method", "learner", "logger", "experiment")
+#: presets of ``conf/experiment/``, chosen with ``+experiment=<name>``; ``method/mixture``:
+#: LLIRL's environment-model families).
+CHOICE_GROUPS = ("env", "method", "method/mixture", "learner", "logger", "experiment")
+#: Folders of a group that are groups of their own, not options (``method/mixture/``).
+NESTED_GROUPS = {"method": ("mixture",)}
+#: The environment-model settings that were keys of ``method`` and are now the
+#: ``method/mixture`` group's: ``method.<old> -> (method.mixture.<new>, its family)``.
+MOVED_KEYS = {
+    **{k: (k, "conjugate") for k in ("num_features", "lengthscale", "prior_precision",
+                                      "min_sigma", "noise_dof")},
+    **{k: (k, "mlp") for k in ("sigma", "model_lr", "model_optimizer", "model_batch_size",
+                                "model_epochs", "em_steps", "em_tol", "candidate_init",
+                                "candidate_fit_epochs", "holdout")},
+    "model_hidden": ("hidden", "mlp"),
+}  # fmt: skip
 
 
 def group_options(conf_dir: str | Path, group: str) -> list[str]:
-    """The option names of a config group: YAML files below ``conf_dir/group``, without suffix."""
+    """The option names of a config group: YAML files below ``conf_dir/group``, without suffix
+    (those of its nested groups left out)."""
     root = Path(conf_dir) / group
-    return sorted(p.relative_to(root).with_suffix("").as_posix() for p in root.rglob("*.yaml"))
+    nested = NESTED_GROUPS.get(group, ())
+    return sorted(
+        name
+        for name in (p.relative_to(root).with_suffix("").as_posix() for p in root.rglob("*.yaml"))
+        if name.split("/")[0] not in nested
+    )
 
 
 def check_group_choices(overrides: list[str], conf_dir: str | Path) -> None:
-    """Refuses ``group=option`` overrides that name no option, listing the valid ones.
+    """Refuses ``group=option`` overrides that name no option, listing the valid ones, and keys
+    that moved, naming where they are now.
 
     Hydra reports an unknown option of a nested group (``env=navigation/maze``) without the list
     of options, so the entry points check the names first. Sweep values (``method=ca,llirl``)
-    are checked one by one; sweep functions such as ``choice(...)`` are left to Hydra.
+    are checked one by one; sweep functions such as ``choice(...)`` are left to Hydra. The
+    environment models' settings were ``method.<key>`` before the ``method/mixture`` group held
+    them (:data:`MOVED_KEYS`); a command line that sets one the old way is told the new key.
 
     Raises:
-        ConfigError: an option does not exist.
+        ConfigError: an option does not exist, or a key has moved.
     """
     for item in overrides:
         key, sep, value = item.lstrip("+~").partition("=")
-        if not sep or key not in CHOICE_GROUPS or "(" in value:
+        if not sep:
+            continue
+        _check_moved(key, value)
+        if key not in CHOICE_GROUPS or "(" in value:
             continue
         valid = group_options(conf_dir, key)
         for option in filter(None, value.split(",")):
             if option not in valid:
                 raise ConfigError(key, f"unknown option {option!r}; valid: {', '.join(valid)}")
+
+
+def _check_moved(key: str, value: str) -> None:
+    """Refuses ``method.mixture=<family>`` and ``method.<moved key>=...``, naming the new form."""
+    if key == "method.mixture" and not value.startswith("{"):
+        raise ConfigError(
+            key, f"is a config group now: choose the family with method/mixture={value}"
+        )
+    head, _, name = key.partition(".")
+    if head == "method" and name in MOVED_KEYS:
+        new, family = MOVED_KEYS[name]
+        raise ConfigError(
+            key,
+            f"is a setting of the {family} environment models now: "
+            f"method/mixture={family} method.mixture.{new}={value}",
+        )
 
 
 #: Keys that may differ between a run and its resumption: none changes what the run computes

@@ -120,25 +120,49 @@ class CASchema:
 
 @dataclass
 class LLIRLSchema:
-    """Types of ``conf/method/llirl.yaml``, which holds every default (no value here)."""
+    """Types of ``conf/method/llirl.yaml``, which holds every default (no value here); the
+    environment models' own settings are the ``method/mixture`` group's (``mixture``)."""
 
     _target_: str = MISSING
     name: str = MISSING
+    mixture: Any = MISSING
     zeta: float = MISSING
-    mixture: str = MISSING
-    num_features: int = MISSING
-    lengthscale: Optional[float] = MISSING  # noqa: UP045
-    prior_precision: Optional[float] = MISSING  # noqa: UP045
-    window: int = MISSING
-    sigma: float = MISSING
-    min_sigma: float = MISSING
-    noise_dof: Optional[float] = MISSING  # noqa: UP045
     normalise: bool = MISSING
     likelihood: str = MISSING
     temperature: float = MISSING
     hard_counts: bool = MISSING
+    window: int = MISSING
     model: Optional[str] = MISSING  # noqa: UP045
-    model_hidden: list[int] = MISSING
+    explore_episodes: Optional[int] = MISSING  # noqa: UP045
+    explore: Optional[str] = MISSING  # noqa: UP045
+    new_policy_init: str = MISSING
+    start: str = MISSING
+    keep_optimizer_state: bool = MISSING
+    shared: list[str] = MISSING
+    graft: list[str] = MISSING
+
+
+@dataclass
+class ConjugateMixtureSchema:
+    """Types of ``conf/method/mixture/conjugate.yaml`` (every default is there)."""
+
+    _target_: str = MISSING
+    _partial_: bool = MISSING
+    num_features: int = MISSING
+    lengthscale: Optional[float] = MISSING  # noqa: UP045
+    prior_precision: Optional[float] = MISSING  # noqa: UP045
+    min_sigma: float = MISSING
+    noise_dof: Optional[float] = MISSING  # noqa: UP045
+
+
+@dataclass
+class MLPMixtureSchema:
+    """Types of ``conf/method/mixture/mlp.yaml`` (every default is there)."""
+
+    _target_: str = MISSING
+    _partial_: bool = MISSING
+    hidden: list[int] = MISSING
+    sigma: float = MISSING
     model_lr: float = MISSING
     model_optimizer: str = MISSING
     model_batch_size: int = MISSING
@@ -148,13 +172,6 @@ class LLIRLSchema:
     candidate_init: str = MISSING
     candidate_fit_epochs: int = MISSING
     holdout: float = MISSING
-    explore_episodes: Optional[int] = MISSING  # noqa: UP045
-    explore: Optional[str] = MISSING  # noqa: UP045
-    new_policy_init: str = MISSING
-    start: str = MISSING
-    keep_optimizer_state: bool = MISSING
-    shared: list[str] = MISSING
-    graft: list[str] = MISSING
 
 
 @dataclass
@@ -283,6 +300,8 @@ def register_schemas() -> None:
     cs.store(group="env", name="dmc_schema", node=DMControlEnvSchema)
     cs.store(group="method", name="ca_schema", node=CASchema)
     cs.store(group="method", name="llirl_schema", node=LLIRLSchema)
+    cs.store(group="method/mixture", name="conjugate_schema", node=ConjugateMixtureSchema)
+    cs.store(group="method/mixture", name="mlp_schema", node=MLPMixtureSchema)
     cs.store(group="method", name="robust_schema", node=RobustSchema)
     cs.store(group="method", name="adaptive_schema", node=AdaptiveSchema)
     cs.store(group="method", name="maml_schema", node=MAMLSchema)

@@ -166,10 +166,14 @@ def test_the_method_registry_matches_conf_method():
         assert "llirl" in str(OmegaConf.load(CONF / "method" / f"{variant}.yaml").defaults)
 
 
-def _settings_table(page: Path) -> dict[str, str]:
-    """``key -> default`` of the first ``| key | default | meaning |`` table of a docs page."""
-    rows, inside = {}, False
+def _settings_table(page: Path, after: str | None = None) -> dict[str, str]:
+    """``key -> default`` of the first ``| key | default | meaning |`` table of a docs page (with
+    ``after``: the first one below the heading that names it)."""
+    rows, inside, looking = {}, False, after is not None
     for line in page.read_text().splitlines():
+        if looking:
+            looking = not (line.startswith("#") and after in line)
+            continue
         if line.startswith("| key | default |"):
             inside = True
             continue
@@ -195,13 +199,14 @@ def _as_written(value: object) -> str:
     return str(value)
 
 
-@pytest.mark.parametrize("method", [m for m in METHODS if m != "ca"])
-def test_the_docs_settings_tables_match_the_configs(method):
-    """Every setting of ``conf/method/<name>.yaml`` is in its page's table, with its default."""
-    node = OmegaConf.load(CONF / "method" / f"{method}.yaml")
-    settings = {k: v for k, v in OmegaConf.to_container(node, resolve=False).items()
-                if k not in ("defaults", "_target_", "name")}  # fmt: skip
-    table = _settings_table(ROOT / "docs" / "methods" / f"{method}.md")
+def _yaml_settings(path: Path) -> dict[str, object]:
+    """A config file's settings: its keys but the defaults list and the build keys."""
+    node = OmegaConf.to_container(OmegaConf.load(path), resolve=False)
+    return {k: v for k, v in node.items()
+            if k not in ("defaults", "_target_", "_partial_", "name")}  # fmt: skip
+
+
+def _assert_table_matches(table: dict[str, str], settings: dict[str, object]) -> None:
     assert set(table) == set(settings), set(table) ^ set(settings)
     for key, value in settings.items():
         written = table[key]
@@ -213,20 +218,41 @@ def test_the_docs_settings_tables_match_the_configs(method):
             assert written == _as_written(value), (key, written, value)
 
 
+@pytest.mark.parametrize("method", [m for m in METHODS if m != "ca"])
+def test_the_docs_settings_tables_match_the_configs(method):
+    """Every setting of ``conf/method/<name>.yaml`` is in its page's table, with its default."""
+    settings = _yaml_settings(CONF / "method" / f"{method}.yaml")
+    _assert_table_matches(_settings_table(ROOT / "docs" / "methods" / f"{method}.md"), settings)
+
+
+@pytest.mark.parametrize("family", ["conjugate", "mlp"])
+def test_the_docs_tables_of_the_mixture_families_match_their_configs(family):
+    """Every setting of ``conf/method/mixture/<family>.yaml`` is in docs/methods/llirl.md's table
+    under the heading ``method/mixture=<family>``, with its default."""
+    settings = _yaml_settings(CONF / "method" / "mixture" / f"{family}.yaml")
+    page = ROOT / "docs" / "methods" / "llirl.md"
+    _assert_table_matches(_settings_table(page, after=f"method/mixture={family}"), settings)
+
+
 @pytest.mark.parametrize(
     ("method", "schema"),
     [("ca", "CASchema"), ("llirl", "LLIRLSchema"), ("robust", "RobustSchema"),
-     ("adaptive", "AdaptiveSchema"), ("maml", "MAMLSchema")],
+     ("adaptive", "AdaptiveSchema"), ("maml", "MAMLSchema"),
+     ("mixture/conjugate", "ConjugateMixtureSchema"), ("mixture/mlp", "MLPMixtureSchema")],
 )  # fmt: skip
 def test_the_method_schemas_type_the_yaml_and_hold_no_default(method, schema):
-    """One home per default: ``conf/method/<name>.yaml`` holds every value, its schema only the
-    types (every key of the yaml is a field, and no field has a value of its own)."""
+    """One home per default: ``conf/method/<name>.yaml`` (and each family of
+    ``conf/method/mixture/``) holds every value, its schema only the types (every key of the
+    yaml is a field, and no field has a value of its own); LLIRL's ``mixture`` is its group's."""
     import dataclasses
 
     import llirl.schema
 
     node = OmegaConf.load(CONF / "method" / f"{method}.yaml")
     settings = {k for k in OmegaConf.to_container(node, resolve=False) if k != "defaults"}
+    if method == "llirl":
+        assert {"mixture": "conjugate"} in node.defaults
+        settings.add("mixture")
     fields = {f.name: f for f in dataclasses.fields(getattr(llirl.schema, schema))}
     assert settings == set(fields), settings ^ set(fields)
     for f in fields.values():
@@ -235,28 +261,30 @@ def test_the_method_schemas_type_the_yaml_and_hold_no_default(method, schema):
 
 def test_llirl_and_both_mixtures_default_to_the_method_config():
     """``LLIRL(...)``, ``EnvModelMixture(...)`` and ``MLPEnvMixture(...)`` built by hand default
-    to what ``method=llirl`` (``method.mixture=mlp``) runs (the keys they take; the MLPs'
-    ``hidden`` is ``model_hidden``); a key the method config leaves to the env config (``null``)
-    defaults in the mixture to what an env config that sets nothing gives."""
+    to what ``method=llirl`` runs with ``method/mixture=conjugate`` / ``mlp``: the method's keys
+    (those every family shares among them) and the family's own; a key the config leaves to the
+    env config (``null``) defaults to what an env config that sets nothing gives."""
     import inspect
 
     from llirl.methods import LLIRL
     from llirl.methods.base import RunInfo
     from llirl.mixture import EnvModelMixture, MLPEnvMixture
 
-    node = OmegaConf.load(CONF / "method" / "llirl.yaml")
-    settings = OmegaConf.to_container(node, resolve=False)
+    settings = _yaml_settings(CONF / "method" / "llirl.yaml")
+    families = {f: _yaml_settings(CONF / "method" / "mixture" / f"{f}.yaml")
+                for f in ("conjugate", "mlp")}  # fmt: skip
     params = inspect.signature(LLIRL.__init__).parameters
+    assert params["mixture"].default == "conjugate"
     assert params["explore"].default is None and settings["explore"] is None
     assert RunInfo.explore == "uniform"
-    mixture_settings = dict(settings, noise_dof=RunInfo.noise_dof)
-    mlp_settings = dict(settings, hidden=settings["model_hidden"])
-    for cls, expected in ((LLIRL, settings), (EnvModelMixture, mixture_settings),
-                          (MLPEnvMixture, mlp_settings)):  # fmt: skip
+    conjugate = {**settings, **families["conjugate"], "noise_dof": RunInfo.noise_dof}
+    mlp = {**settings, **families["mlp"]}
+    for cls, expected, own in ((LLIRL, settings, settings),
+                               (EnvModelMixture, conjugate, families["conjugate"]),
+                               (MLPEnvMixture, mlp, families["mlp"])):  # fmt: skip
         params = inspect.signature(cls.__init__).parameters
-        shared = [k for k in expected if k in params and k not in ("self",)]
-        assert shared, cls
-        for key in shared:
+        assert set(own) <= set(params), (cls.__name__, set(own) - set(params))
+        for key in [k for k in expected if k in params]:
             default = params[key].default
             default = list(default) if isinstance(default, tuple) else default
             assert default == expected[key], (cls.__name__, key, default, expected[key])

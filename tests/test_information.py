@@ -39,6 +39,12 @@ def test_a_constant_or_tiny_series_counts_every_step_once():
     assert integrated_time(torch.tensor([[0.3]])).item() == 1.0
 
 
+def test_no_rows_give_no_times():
+    """The first period has no models: ``[0, N]`` ratios give ``[0]`` times (the FFT of an empty
+    batch is an error)."""
+    assert integrated_time(torch.zeros(0, 30), torch.arange(30) // 10).shape == (0,)
+
+
 def test_cutting_a_trajectory_changes_little_and_order_within_episodes_is_kept():
     x = _ar1(0.8, 4_000, seed=1).view(1, -1)
     whole = float(integrated_time(x))

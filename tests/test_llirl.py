@@ -24,7 +24,8 @@ from llirl.trainer import build_run
 from llirl.transforms import TaskSchedule
 from tests.conftest import TINY, compose_config
 
-SMALL_MODELS = ["method.model_hidden=[32,32]"]
+#: Small MLP environment models, for the runs on ``method/mixture=mlp``.
+SMALL_MLP = ["method.mixture.hidden=[32,32]"]
 
 
 def run(tmp_path, *overrides):
@@ -34,7 +35,7 @@ def run(tmp_path, *overrides):
 
 def test_zero_concentration_is_ca(tmp_path):
     _, ca = run(tmp_path / "ca", "method=ca", "seed=5")
-    _, ll = run(tmp_path / "ll", "method=llirl", "method.zeta=0", "seed=5", *SMALL_MODELS)
+    _, ll = run(tmp_path / "ll", "method=llirl", "method.zeta=0", "seed=5")
     assert ll["num_clusters"] == 1 and ll["assignments"] == [1, 1]
     assert np.array_equal(
         np.load(tmp_path / "ca/returns.npy"), np.load(tmp_path / "ll/returns.npy")
@@ -46,14 +47,14 @@ def test_zero_concentration_is_ca(tmp_path):
 def test_huge_concentration_opens_a_cluster_every_period(tmp_path):
     r, s = run(
         tmp_path, "method=llirl", "method.zeta=inf", "schedule.num_periods=4",
-        "train.iterations=1", *SMALL_MODELS,
+        "train.iterations=1",
     )  # fmt: skip
     assert s["num_clusters"] == 4
     assert [rec["expanded"] for rec in r.method.records] == [True] * 4
 
 
 def test_outputs_and_records(tmp_path):
-    _, s = run(tmp_path, "method=llirl", *SMALL_MODELS)
+    _, s = run(tmp_path, "method=llirl")
     assert s["status"] == "complete" and s["method"] == "llirl"
     assert isinstance(s["num_clusters"], int) and len(s["assignments"]) == 2
     records = [json.loads(line) for line in (tmp_path / "clusters.jsonl").read_text().splitlines()]
@@ -112,7 +113,7 @@ def test_no_look_ahead(tmp_path):
     first = np.array([[0.3, 0.3], [-0.3, -0.2]])
     np.save(tmp_path / "a.npy", first)
     np.save(tmp_path / "b.npy", np.concatenate([first, [[0.4, -0.4], [0.0, 0.1]]]))
-    common = ["method=llirl", *SMALL_MODELS, "train.iterations=2"]
+    common = ["method=llirl", "train.iterations=2"]
     short = build_run(compose_config(*TINY, *common, f"schedule.tasks_file={tmp_path}/a.npy",
                                      "schedule.num_periods=null"), tmp_path / "a")  # fmt: skip
     short.train()
@@ -191,26 +192,26 @@ def test_hooks_on_a_stock_torchrl_trainer():
 
 
 def test_method_model_overrides_the_env_model(tmp_path):
-    r = build_run(compose_config(*TINY, "method=llirl", *SMALL_MODELS, "method.model=g3"), tmp_path)
+    r = build_run(compose_config(*TINY, "method=llirl", "method.model=g3"), tmp_path)
     assert r.method.kind == "g3"
     assert r.method.mixture.out_dim == 1 + 2  # h = 1: reward and next state
-    r2 = build_run(compose_config(*TINY, "method=llirl_holdout", *SMALL_MODELS), tmp_path / "b")
+    r2 = build_run(compose_config(*TINY, "method=llirl_holdout", *SMALL_MLP), tmp_path / "b")
     assert r2.method.kind == "g1" and r2.method.mixture.out_dim == 4  # the paper's h = 4
 
 
 def test_an_env_config_sets_the_exploration_and_the_noise_the_method_leaves_open(tmp_path):
     """Type II's env config asks for the trained policy as explorer and Gaussian noise; the
     method's own setting wins when given; Type I keeps the defaults (uniform, Student-t 4)."""
-    puddle = ("env=navigation/puddle", "method=llirl", *SMALL_MODELS)
+    puddle = ("env=navigation/puddle", "method=llirl")
     r = build_run(compose_config(*TINY, *puddle), tmp_path / "a")
     assert r.method.explore == "policy" and r.method.mixture.noise_dof is None
     r = build_run(compose_config(*TINY, *puddle, "method.explore=uniform",
-                                 "method.noise_dof=8"), tmp_path / "b")  # fmt: skip
+                                 "method.mixture.noise_dof=8"), tmp_path / "b")  # fmt: skip
     assert r.method.explore == "uniform" and r.method.mixture.noise_dof == 8.0
-    r = build_run(compose_config(*TINY, "method=llirl", *SMALL_MODELS), tmp_path / "c")
+    r = build_run(compose_config(*TINY, "method=llirl"), tmp_path / "c")
     assert r.method.explore == "uniform" and r.method.mixture.noise_dof == 4.0
-    r = build_run(compose_config(*TINY, "method=llirl", *SMALL_MODELS,
-                                 "method.noise_dof=inf"), tmp_path / "d")  # fmt: skip
+    r = build_run(compose_config(*TINY, "method=llirl",
+                                 "method.mixture.noise_dof=inf"), tmp_path / "d")  # fmt: skip
     assert r.method.mixture.noise_dof is None  # the t-distribution's limit: Gaussian
 
 
@@ -297,7 +298,7 @@ def test_zeta_sets_the_number_of_clusters_on_iid_goals():
 def test_a_shared_trunk_stays_in_the_actor_and_the_heads_in_the_library(tmp_path):
     r, s = run(
         tmp_path, "method=llirl", "method.zeta=inf", "schedule.num_periods=3",
-        "method.shared=[trunk,log_std]", *SMALL_MODELS,
+        "method.shared=[trunk,log_std]",
     )  # fmt: skip
     library, live = r.method.library, r.actor.state_dict()
     assert library.shared == ("mean_net.0", "mean_net.2", "log_std")
@@ -316,7 +317,7 @@ def test_shared_names_that_match_nothing_are_refused_by_setting(tmp_path):
     from llirl.errors import ConfigError
 
     with pytest.raises(ConfigError, match=r"method.shared: \['head'\] match no entry.*mean_net"):
-        run(tmp_path, "method=llirl", "method.shared=[head]", *SMALL_MODELS)
+        run(tmp_path, "method=llirl", "method.shared=[head]")
 
 
 def test_the_graft_is_a_third_start_candidate(tmp_path):
@@ -416,7 +417,7 @@ def test_a_frozen_explorer_keeps_the_first_periods_policy_and_counts_its_steps(t
 @pytest.mark.parametrize("variant", ["llirl_holdout", "llirl_literal", "llirl_trunk"])
 def test_every_named_variant_runs_as_its_page_says(tmp_path, variant):
     """Each variant of docs/methods/llirl.md ("Named variants") through the real config."""
-    r, s = run(tmp_path, f"method={variant}", *SMALL_MODELS, "schedule.num_periods=3")
+    r, s = run(tmp_path, f"method={variant}", "schedule.num_periods=3")
     assert s["status"] == "complete"
     starts = {rec["start"] for rec in r.method.records}
     if variant == "llirl_trunk":
@@ -427,3 +428,58 @@ def test_every_named_variant_runs_as_its_page_says(tmp_path, variant):
         assert r.method.window == 4 and starts == {"cluster"}
     if variant == "llirl_literal":
         assert r.method.mixture.candidate_fit_epochs == 0  # the candidate as initialised
+
+
+def test_the_mixture_family_is_a_config_group_with_its_own_keys(tmp_path):
+    """``method/mixture=mlp`` picks the MLPs (with the default ``ess`` evidence, whose first
+    period has no models to measure), ``method.mixture.<key>`` sets a family's own setting, and
+    the shared settings stay ``method.<key>``."""
+    r, s = run(tmp_path / "mlp", "method=llirl", "method/mixture=mlp", *SMALL_MLP,
+               "method.mixture.sigma=0.3", "method.zeta=0.5")  # fmt: skip
+    assert s["status"] == "complete" and isinstance(r.method.mixture, MLPEnvMixture)
+    assert r.method.mixture.sigma == 0.3 and r.method.mixture.prior.zeta == 0.5
+    assert [m.hidden for m in r.method.mixture.models] == [(32, 32)] * s["num_clusters"]
+    r = build_run(compose_config(*TINY, "method=llirl", "method.mixture.num_features=32"),
+                  tmp_path / "conj")  # fmt: skip
+    assert isinstance(r.method.mixture, EnvModelMixture)
+    assert r.method.mixture.features.num_features == 32
+
+
+def test_llirl_takes_a_family_name_or_a_factory():
+    """By hand: a family's name (its own defaults) or a callable such as a partial of a
+    family; anything else is refused."""
+    import functools
+
+    from llirl.methods import LLIRL
+    from llirl.methods.llirl import _family
+
+    assert _family("mlp") is MLPEnvMixture
+    factory = functools.partial(EnvModelMixture, num_features=32)
+    assert LLIRL(mixture=factory).family is factory
+    with pytest.raises(ValueError, match="mixture"):
+        LLIRL(mixture="gp")
+    with pytest.raises(TypeError, match="mixture"):
+        LLIRL(mixture=3)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    ("override", "says"),
+    [("method.mixture=mlp", "method/mixture=mlp"),
+     ("method.num_features=128", "method.mixture.num_features=128"),
+     ("method.noise_dof=inf", "method.mixture.noise_dof=inf"),
+     ("method.sigma=0.3", "method/mixture=mlp method.mixture.sigma=0.3"),
+     ("method.model_hidden=[32,32]", "method/mixture=mlp method.mixture.hidden=[32,32]"),
+     ("method/mixture=gp", "valid: conjugate, mlp")],
+)  # fmt: skip
+def test_the_keys_that_moved_to_the_mixture_group_are_refused_naming_the_new_ones(override, says):
+    """The command line's check: the environment models' keys were ``method.<key>``."""
+    from llirl.config import check_group_choices
+    from llirl.errors import ConfigError
+    from tests.conftest import ROOT
+
+    with pytest.raises(ConfigError) as info:
+        check_group_choices(["method=llirl", override], ROOT / "conf")
+    assert says in str(info.value)
+    check_group_choices(
+        ["method=llirl", "method/mixture=mlp", "method.mixture.sigma=0.3"], ROOT / "conf"
+    )  # the new forms pass

@@ -19,7 +19,7 @@ PERIODS, ITERATIONS = 2, 3
 #: A tiny LLIRL run: the sizes of ``TINY`` with a small environment model; the logger is chosen
 #: by each test.
 RUN = [f"schedule.num_periods={PERIODS}", f"train.iterations={ITERATIONS}", "train.episodes=4",
-       "method=llirl", "method.model_hidden=[16,16]", "progress=false"]  # fmt: skip
+       "method=llirl", "progress=false"]  # fmt: skip
 ITERATION_STEPS = list(range(PERIODS * ITERATIONS))
 PERIOD_STEPS = [p * ITERATIONS for p in range(PERIODS)]
 ALL_METRICS = [m.name for m in METRICS]

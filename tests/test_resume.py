@@ -24,13 +24,12 @@ RUN = ["schedule.num_periods=4", "train.iterations=12", "train.episodes=8", "pro
        "seed=7"]  # fmt: skip
 #: Every method of the registry (their pre-trained policies are part of the checkpoint), and
 METHOD = {name: [f"method={name}"] for name in METHODS} | {
-    "llirl": ["method=llirl", "method.model_hidden=[32,32]"],
+    "llirl": ["method=llirl"],
     # MuJoCo rows, random initial states, PPO with Adam and the refitted baseline
     "llirl_hopper": [
         "env=locomotion/hopper_vel",
         "env.horizon=20",
         "method=llirl",
-        "method.model_hidden=[32,32]",
     ],
 }
 

@@ -44,10 +44,9 @@ def test_contract_files_and_statistics(tmp_path):
 
 
 def test_same_seed_same_returns(tmp_path):
-    small = "method.model_hidden=[32,32]"
-    _, a = run_tiny(tmp_path / "a", "seed=3", small)
-    _, b = run_tiny(tmp_path / "b", "seed=3", small)
-    _, c = run_tiny(tmp_path / "c", "seed=4", small)
+    _, a = run_tiny(tmp_path / "a", "seed=3")
+    _, b = run_tiny(tmp_path / "b", "seed=3")
+    _, c = run_tiny(tmp_path / "c", "seed=4")
     ra, rb, rc = (np.load(tmp_path / d / "returns.npy") for d in "abc")
     assert np.array_equal(ra, rb) and a["tasks"] == b["tasks"]
     assert a["assignments"] == b["assignments"]
@@ -103,24 +102,24 @@ BAD = [
     ("schedule.tasks_file={tmp}/ok.npy,schedule.num_periods=5",
      "schedule.num_periods"),
     ("method=llirl,method.zeta=-1", "method.zeta"),
-    ("method=llirl,method.sigma=0", "method.sigma"),
+    ("method=llirl,method/mixture=mlp,method.mixture.sigma=0", "method.mixture.sigma"),
     ("method=llirl,method.likelihood=prod", "method.likelihood"),
     ("method=llirl,method.temperature=0", "method.temperature"),
     ("method=llirl,method.window=0", "method.window"),
-    ("method=llirl,method.model_lr=-1", "method.model_lr"),
-    ("method=llirl,method.em_steps=0", "method.em_steps"),
-    ("method=llirl,method.holdout=1.0", "method.holdout"),
+    ("method=llirl,method/mixture=mlp,method.mixture.model_lr=-1", "method.mixture.model_lr"),
+    ("method=llirl,method/mixture=mlp,method.mixture.em_steps=0", "method.mixture.em_steps"),
+    ("method=llirl,method/mixture=mlp,method.mixture.holdout=1.0", "method.mixture.holdout"),
     ("method=llirl,method.explore_episodes=0", "method.explore_episodes"),
     ("method=llirl,method.new_policy_init=best", "method.new_policy_init"),
     ("method=llirl,method.model=g4", "method.model"),
-    ("method=llirl,method.model_hidden=[0]", "method.model_hidden"),
-    ("method=llirl,method.mixture=gp", "method.mixture"),
+    ("method=llirl,method/mixture=mlp,method.mixture.hidden=[0]", "method.mixture.hidden"),
+    ("method=llirl,method.mixture=mlp", "method.mixture"),
     ("method=llirl,method.explore=greedy", "method.explore"),
     ("method=llirl,method.start=best", "method.start"),
-    ("method=llirl,method.num_features=-1", "method.num_features"),
-    ("method=llirl,method.lengthscale=0", "method.lengthscale"),
-    ("method=llirl,method.prior_precision=-1", "method.prior_precision"),
-    ("method=llirl,method.min_sigma=0", "method.min_sigma"),
+    ("method=llirl,method.mixture.num_features=-1", "method.mixture.num_features"),
+    ("method=llirl,method.mixture.lengthscale=0", "method.mixture.lengthscale"),
+    ("method=llirl,method.mixture.prior_precision=-1", "method.mixture.prior_precision"),
+    ("method=llirl,method.mixture.min_sigma=0", "method.mixture.min_sigma"),
     ("method=llirl,method.shared=[head]", "method.shared"),
     ("method=llirl,method.graft=[mean_net.9]", "method.graft"),
     ("env=locomotion/hopper_vel,learner.epochs=0", "learner.epochs"),
@@ -132,7 +131,7 @@ BAD = [
     ("env=locomotion/ant_vel,env.explore_episodes=0", "env.explore_episodes"),
     ("method=llirl,env.explore=greedy", "env.explore"),
     ("method=llirl,env.noise_dof=0", "env.noise_dof"),
-    ("method=llirl,method.noise_dof=-1", "method.noise_dof"),
+    ("method=llirl,method.mixture.noise_dof=-1", "method.mixture.noise_dof"),
 ]  # fmt: skip
 
 

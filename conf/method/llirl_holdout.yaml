@@ -2,16 +2,13 @@
 # fixed pass on half the exploration episodes, judged on the other half.
 defaults:
   - llirl
+  - override mixture: mlp    # the paper's MLPs, their candidate as method/mixture/mlp.yaml fits it
   - _self_
 name: llirl_holdout
-mixture: mlp
 zeta: 1.0
 window: 4
 normalise: false
 likelihood: sum
-candidate_init: random
-candidate_fit_epochs: 1
-holdout: 0.5
 explore: uniform
 start: cluster
 graft: []

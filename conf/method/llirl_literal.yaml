@@ -2,16 +2,16 @@
 # samples, uniform exploration, and the candidate judged as initialised (random weights, no split).
 defaults:
   - llirl
+  - override mixture: mlp    # the paper's MLPs
   - _self_
 name: llirl_literal
-mixture: mlp
 zeta: 1.0
 window: 4
 normalise: false
 likelihood: sum
-candidate_init: random
-candidate_fit_epochs: 0
-holdout: 0.0
 explore: uniform
 start: cluster
 graft: []
+mixture:
+  candidate_fit_epochs: 0
+  holdout: 0.0

@@ -10,6 +10,7 @@ clusters.
 
 from __future__ import annotations
 
+import functools
 import inspect
 import json
 from collections.abc import Callable, Sequence
@@ -21,6 +22,7 @@ from torchrl.trainers import TrainerHookBase
 
 from llirl.choices import (
     ExploreMode,
+    LikelihoodMode,
     MixtureKind,
     StartMode,
     check_settings,
@@ -47,33 +49,37 @@ from llirl.rundir import CLUSTERS_FILE
 from llirl.seeding import make_generator
 
 RECORDS_FILE = CLUSTERS_FILE
-#: The mixture families, by ``method.mixture``.
+#: The mixture families by name (``LLIRL(mixture=...)``); the config builds its own from the
+#: ``method/mixture`` group (``conf/method/mixture/<name>.yaml``).
 MIXTURE_FAMILIES: dict[str, Callable[..., MixtureBase]] = {
     "conjugate": EnvModelMixture,
     "mlp": MLPEnvMixture,
 }
-#: LLIRL's settings named differently from the mixture's argument they set.
-_MIXTURE_NAMES = {"model_hidden": "hidden"}
+#: A family: a mixture class, or a partial of one holding its own settings.
+MixtureFactory = Callable[..., MixtureBase]
 
 
-def _settings_for(mixture_class: Callable[..., Any], settings: dict[str, Any]) -> dict[str, Any]:
-    """The settings that ``mixture_class`` takes, by its own argument names.
+def _family(mixture: str | MixtureFactory) -> MixtureFactory:
+    """The factory of ``mixture``: a family's name or a callable building the mixture."""
+    if isinstance(mixture, str):
+        check_settings(mixture=mixture)
+        return MIXTURE_FAMILIES[mixture]
+    if not callable(mixture):
+        raise TypeError(f"mixture must be a family name or a callable, got {mixture!r}")
+    return mixture
 
-    The mixture settings of the ``llirl`` config reach the mixture unchanged: their defaults and
-    ranges live in the config schema, their meaning in the mixture's docstring; settings of the
-    other mixture kind (``num_features`` for the MLPs, say) do not apply and are left out.
-    """
 
-    def arguments(cls: Callable[..., Any]) -> set[str]:
-        return set(inspect.signature(cls).parameters)
-
-    accepted = arguments(mixture_class)
-    renamed = {_MIXTURE_NAMES.get(k, k): v for k, v in settings.items()}
-    known = set().union(*(arguments(cls) for cls in MIXTURE_FAMILIES.values()))
-    unknown = sorted(set(renamed) - known - {"in_dim", "out_dim"})
-    if unknown:
-        raise TypeError(f"unknown LLIRL settings {unknown}")
-    return {k: v for k, v in renamed.items() if k in accepted}
+def _takes_env_noise(factory: MixtureFactory) -> bool:
+    """Whether the family has a ``noise_dof`` that is left to the env config (``None``)."""
+    func = factory.func if isinstance(factory, functools.partial) else factory
+    keywords = factory.keywords if isinstance(factory, functools.partial) else {}
+    try:
+        parameter = inspect.signature(func).parameters.get("noise_dof")
+    except (TypeError, ValueError):  # a callable without a signature
+        return False
+    if parameter is None:
+        return False
+    return keywords.get("noise_dof", parameter.default) is None
 
 
 class LLIRL(LifelongMethod):
@@ -83,9 +89,17 @@ class LLIRL(LifelongMethod):
     its schema), where each is described; this class takes them as they come.
 
     Keyword Args:
-        mixture: the environment models: ``"conjugate"`` (Bayesian linear regression on random
-            features, exact online posterior; :class:`~llirl.mixture.EnvModelMixture`) or
-            ``"mlp"`` (the paper's MLPs trained by EM; :class:`~llirl.mixture.MLPEnvMixture`).
+        mixture: the environment models' family: ``"conjugate"`` (Bayesian linear regression on
+            random features, exact online posterior; :class:`~llirl.mixture.EnvModelMixture`),
+            ``"mlp"`` (the paper's MLPs trained by EM; :class:`~llirl.mixture.MLPEnvMixture`),
+            each with its own defaults, or a callable ``(in_dim, out_dim, *, zeta, likelihood,
+            temperature, hard_counts, normalise, generator, device) -> MixtureBase``, such as
+            ``functools.partial(EnvModelMixture, num_features=128)``: what the
+            ``method/mixture`` group builds from its family's keys. A family with a
+            ``noise_dof`` left at ``None`` takes the environment config's ``noise_dof``
+            (``4`` unless it says otherwise; ``inf`` is Gaussian noise).
+        zeta, likelihood, temperature, hard_counts, normalise: the settings every family shares
+            (see :class:`~llirl.mixture.MixtureBase`).
         window: ``h``, consecutive steps per environment-model sample.
         model: environment-model form (``g1``/``g2``/``g3``); ``None`` takes the env config's.
         explore_episodes: exploration batches (of ``m`` episodes) per period; ``None`` takes the
@@ -109,11 +123,6 @@ class LLIRL(LifelongMethod):
             ``("trunk", "log_std")`` is the cluster's output layer on the last trunk; ``[]``
             leaves two candidates (the cluster's policy and the last one). Unused with
             ``start="cluster"``.
-        **mixture_settings: the chosen mixture's own settings (``zeta``, ``likelihood``,
-            ``normalise``, ...; ``model_hidden`` is the MLPs' ``hidden``), passed to it as they
-            are; those of the other mixture kind are ignored, unknown ones refused.
-            ``noise_dof=None`` (or left out) takes the environment config's ``noise_dof``
-            (``4`` unless it says otherwise; ``inf`` is Gaussian noise).
     """
 
     name = "llirl"
@@ -121,7 +130,12 @@ class LLIRL(LifelongMethod):
     def __init__(
         self,
         *,
-        mixture: MixtureKind = "conjugate",
+        mixture: MixtureKind | MixtureFactory = "conjugate",
+        zeta: float = 1e-9,
+        likelihood: LikelihoodMode = "ess",
+        temperature: float = 1.0,
+        hard_counts: bool = False,
+        normalise: bool = True,
         window: int = 1,
         model: str | None = None,
         explore_episodes: int | None = None,
@@ -131,21 +145,27 @@ class LLIRL(LifelongMethod):
         keep_optimizer_state: bool = True,
         shared: Sequence[str] = (),
         graft: Sequence[str] = ("trunk", "log_std"),
-        **mixture_settings: Any,
     ) -> None:
         super().__init__()
         check_settings(
             model=model,
-            mixture=mixture,
+            zeta=zeta,
+            likelihood=likelihood,
+            temperature=temperature,
             start=start,
             explore=explore,
             window=window,
             new_policy_init=new_policy_init,
             explore_episodes=explore_episodes,
         )
-        self.mixture_kind = mixture
-        self.mixture_class = MIXTURE_FAMILIES[mixture]
-        self.mixture_settings = _settings_for(self.mixture_class, mixture_settings)
+        self.family = _family(mixture)
+        self.mixture_settings: dict[str, Any] = {
+            "zeta": zeta,
+            "likelihood": likelihood,
+            "temperature": temperature,
+            "hard_counts": bool(hard_counts),
+            "normalise": bool(normalise),
+        }
         self.window = int(window)
         self.model = model
         self.explore_episodes = None if explore_episodes is None else int(explore_episodes)
@@ -165,17 +185,16 @@ class LLIRL(LifelongMethod):
             self.explore_episodes = run.info.explore_episodes
         if self.explore is None:
             self.explore = cast(ExploreMode, run.info.explore)  # refused by the explorer if bad
-        if self.mixture_kind == "conjugate" and self.mixture_settings.get("noise_dof") is None:
-            self.mixture_settings["noise_dof"] = run.info.noise_dof
+        settings = dict(self.mixture_settings)
+        if _takes_env_noise(self.family):
+            settings["noise_dof"] = run.info.noise_dof
         seed = run.info.seed
         dims = (
             self.window * (env.obs_dim + env.act_dim),
             self.window * output_dim(kind, env.obs_dim),
         )
         models = make_generator(seed, "models")
-        self.mixture = self.mixture_class(
-            *dims, generator=models, device=env.device, **self.mixture_settings
-        )
+        self.mixture = self.family(*dims, generator=models, device=env.device, **settings)
         self.library = PolicyLibrary(
             keep_optimizer_state=self.keep_optimizer_state,
             shared=_entries("shared", self.shared, run.actor),

@@ -97,7 +97,7 @@ class RandomFeatures(nn.Module):
 
 class EnvModelMixture(MixtureBase):
     """A growing library of Bayesian environment models with a CRP prior: the mixture LLIRL
-    uses (``method.mixture: conjugate``), with the defaults ``method=llirl`` runs on an env
+    uses (``method/mixture=conjugate``), with the defaults ``method=llirl`` runs on an env
     config that sets nothing of its own.
 
     Args:

@@ -72,6 +72,8 @@ def integrated_time(series: torch.Tensor, episodes: torch.Tensor | None = None) 
         series: one value per sample and row, the samples of each episode in time order.
         episodes: the episode of each sample ``[N]``; ``None``: one episode.
     """
+    if series.shape[0] == 0:  # no models yet (the first period): nothing to measure
+        return series.new_ones(0, dtype=torch.float64)
     rho = autocorrelation(series, episodes)
     pairs = rho.shape[-1] // 2
     if pairs == 0:

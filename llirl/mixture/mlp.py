@@ -40,7 +40,7 @@ from llirl.mixture.models import EnvModel
 class MLPEnvMixture(MixtureBase):
     """A growing library of MLP environment models with a CRP prior (the paper's).
 
-    Its defaults are what ``method=llirl method.mixture=mlp`` runs; the paper's literal forms
+    Its defaults are what ``method=llirl method/mixture=mlp`` runs; the paper's literal forms
     are ``zeta=1.0, likelihood="sum", normalise=False`` (the ``llirl_literal`` variant).
 
     Args:

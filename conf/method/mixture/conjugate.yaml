@@ -1,0 +1,16 @@
+# LLIRL's environment models, the default family: a Bayesian linear regression on random Fourier
+# features per cluster, its posterior exact and online (llirl.mixture.EnvModelMixture).
+# Chosen by method/mixture=conjugate; its keys are method.mixture.<key>.
+defaults:
+  - conjugate_schema
+  - _self_
+_target_: llirl.mixture.EnvModelMixture
+_partial_: true               # LLIRL builds it once the env's sizes are known
+num_features: 256             # random Fourier features on top of a constant and the inputs
+lengthscale: null             # their lengthscale, relative to a normalised input's norm;
+                              # null: the first period's data choose it (largest marginal likelihood)
+prior_precision: null         # the weights' prior precision relative to the noise's; null: as above
+min_sigma: 0.05               # prior guess of the noise std, as a fraction of the targets' spread
+noise_dof: null               # Student-t noise with these degrees of freedom (steps no smooth model
+                              # fits weigh little); .inf: Gaussian noise (the exact conjugate model);
+                              # null: the env config's (env.noise_dof: 4 unless it says otherwise)
