@@ -106,6 +106,27 @@ def test_score_changes_nothing_and_state_round_trips():
     assert other.prior_precision in PRIOR_PRECISIONS
 
 
+def test_the_work_buffers_are_not_state_and_a_loaded_mixture_goes_on_alike():
+    """The Gram matrices live in a store with spare room and the joint statistics in a work
+    buffer kept between periods: neither is saved, the saved ``gram`` holds its clusters only,
+    and a mixture loaded mid-run infers the next periods as the one that went on."""
+    mix = EnvModelMixture(2, 1, zeta=1.0, generator=torch.Generator().manual_seed(0))
+    for t, slope in enumerate((1.0, -1.0, 3.0, -3.0)):
+        mix.infer(*_task_data(slope, seed=t))
+    assert mix.num_clusters >= 3 and mix.gram_store.shape[0] >= mix.num_clusters
+    state = mix.state_dict()
+    assert "gram_store" not in state and "joint_work" not in state
+    gram = state["gram"]
+    assert gram.untyped_storage().nbytes() == gram.numel() * gram.element_size()
+    other = EnvModelMixture(2, 1, zeta=1.0, generator=torch.Generator().manual_seed(5))
+    other.load_state_dict(state)
+    for t, slope in enumerate((5.0, 1.0, -5.0)):  # two new clusters, one revisit
+        a, b = mix.infer(*_task_data(slope, seed=20 + t)), other.infer(*_task_data(slope, 20 + t))
+        assert a.as_dict() == b.as_dict()
+    assert all(torch.equal(v, other.state_dict()[k]) for k, v in mix.state_dict().items()
+               if isinstance(v, torch.Tensor))  # fmt: skip
+
+
 def test_the_first_period_chooses_the_hyperparameters_by_evidence():
     x, y, ep = _task_data(1.0, seed=0)
     mix = EnvModelMixture(2, 1, generator=torch.Generator().manual_seed(0))

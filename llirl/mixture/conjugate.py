@@ -147,6 +147,8 @@ class EnvModelMixture(MixtureBase):
     evidence: torch.Tensor
     noise: torch.Tensor
     fit_mean: torch.Tensor
+    joint_work: torch.Tensor  # work buffers, not state
+    gram_store: torch.Tensor
     fit_variance: torch.Tensor
 
     def __init__(
@@ -197,6 +199,8 @@ class EnvModelMixture(MixtureBase):
         # each cluster's posterior-mean weights and noise variance (the per-step series of "ess")
         self.register_buffer("fit_mean", torch.zeros(0, f, d, dtype=f64))
         self.register_buffer("fit_variance", torch.zeros(0, d, dtype=f64))
+        self.register_buffer("joint_work", torch.zeros(0, f, f, dtype=f64), persistent=False)
+        self.register_buffer("gram_store", torch.zeros(0, f, f, dtype=f64), persistent=False)
         self.to(self.device)
 
     @property
@@ -296,15 +300,28 @@ class EnvModelMixture(MixtureBase):
         return evidence
 
     def _posterior(
-        self, n: torch.Tensor, gram: torch.Tensor, cross: torch.Tensor, square: torch.Tensor
+        self,
+        n: torch.Tensor,
+        gram: torch.Tensor,
+        cross: torch.Tensor,
+        square: torch.Tensor,
+        *,
+        scratch: bool = False,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """``(log marginal [...], posterior-mean weights [..., F, D], posterior-mean noise
         variance b_n / a_n [..., D])`` of statistics batched over leading dimensions, from one
-        Cholesky factorisation each."""
+        Cholesky factorisation each. With ``scratch``, ``gram`` is a temporary of the caller's
+        and is overwritten by its factor (the joint statistics of every cluster are tens of MB:
+        one buffer instead of three)."""
         f = gram.shape[-1]
         alpha = self.prior_precision
-        eye = torch.eye(f, dtype=gram.dtype, device=gram.device)
-        chol, info = torch.linalg.cholesky_ex(gram + alpha * eye)
+        if scratch:
+            gram.diagonal(dim1=-2, dim2=-1).add_(alpha)
+            info = torch.empty(gram.shape[:-2], dtype=torch.int32, device=gram.device)
+            chol, info = torch.linalg.cholesky_ex(gram, out=(gram, info))
+        else:
+            eye = torch.eye(f, dtype=gram.dtype, device=gram.device)
+            chol, info = torch.linalg.cholesky_ex(gram + alpha * eye)
         if bool((info != 0).any()):
             raise NumericalError("environment-model precision (not positive definite)")
         mean = torch.cholesky_solve(cross, chol)
@@ -347,9 +364,20 @@ class EnvModelMixture(MixtureBase):
         new, own_mean, own_variance = self._posterior(n, gram, cross, square)
         if not self.num_clusters:
             return new.view(1), (own_mean, own_variance)
-        joint = self.log_marginal(self.count + n, self.gram + gram, self.cross + cross,
-                                  self.square + square)  # fmt: skip
+        joint_gram = self._scratch(self.num_clusters)
+        torch.add(self.gram, gram, out=joint_gram)
+        joint, _, _ = self._posterior(self.count + n, joint_gram, self.cross + cross,
+                                      self.square + square, scratch=True)  # fmt: skip
         return torch.cat([joint - self.evidence, new.view(1)]), (own_mean, own_variance)
+
+    def _scratch(self, clusters: int) -> torch.Tensor:
+        """A ``[clusters, F, F]`` work buffer for the joint statistics, kept between periods
+        (grown by half again when too small): a fresh one each period costs more than the
+        addition that fills it."""
+        if self.joint_work.shape[0] < clusters:
+            size = max(clusters, (3 * self.joint_work.shape[0]) // 2)
+            self.joint_work = self.gram.new_empty(size, *self.gram.shape[1:])
+        return self.joint_work[:clusters]
 
     def _scale(self, num_samples: int, episodes: torch.Tensor | None) -> float:
         """The factor turning a log predictive over samples into the ``sum``, ``mean`` or
@@ -541,8 +569,8 @@ class EnvModelMixture(MixtureBase):
 
     def _open_cluster(self) -> None:
         """Appends an empty cluster (the prior) to every statistic."""
+        self.gram = self._grown_gram()
         self.count = torch.cat([self.count, self.count.new_zeros(1)])
-        self.gram = torch.cat([self.gram, self.gram.new_zeros(1, *self.gram.shape[1:])])
         self.cross = torch.cat([self.cross, self.cross.new_zeros(1, *self.cross.shape[1:])])
         self.square = torch.cat([self.square, self.square.new_zeros(1, self.out_dim)])
         self.evidence = torch.cat([self.evidence, self.evidence.new_zeros(1)])
@@ -553,6 +581,27 @@ class EnvModelMixture(MixtureBase):
         self.fit_variance = torch.cat(
             [self.fit_variance, self.fit_variance.new_ones(1, self.out_dim)]
         )
+
+    def _grown_gram(self) -> torch.Tensor:
+        """``gram`` with one more (zero) cluster, as a view of ``gram_store``, which grows by
+        half again when full: the Gram matrices are most of the mixture's memory (``L F^2``
+        floats), and copying them all for every new cluster cost more than the inference's
+        additions."""
+        clusters, store = self.num_clusters, self.gram_store
+        backed = store.numel() > 0 and self.gram.data_ptr() == store.data_ptr()
+        if not backed or store.shape[0] <= clusters:
+            size = max(clusters + 1, (3 * clusters) // 2)
+            store = self.gram.new_zeros(size, *self.gram.shape[1:])
+            store[:clusters] = self.gram
+            self.gram_store = store
+        else:
+            store[clusters].zero_()
+        return store[: clusters + 1]
+
+    def _save_to_state_dict(self, destination: Any, prefix: str, keep_vars: bool) -> None:
+        super()._save_to_state_dict(destination, prefix, keep_vars)
+        # a view of gram_store: saved as its own tensor, not with the store's spare room
+        destination[prefix + "gram"] = destination[prefix + "gram"].clone()
 
     def _m_step(self, stats: tuple[torch.Tensor, ...], posterior: torch.Tensor) -> None:
         """The period's statistics, weighted by the posterior, join every cluster's (clusters
