@@ -17,7 +17,7 @@ MixtureKind = Literal["conjugate", "mlp"]
 LikelihoodMode = Literal["ess", "episode", "sum", "mean"]
 CandidateInit = Literal["copy_best", "random"]
 ModelOptimizer = Literal["adam", "sgd"]
-ExploreMode = Literal["uniform", "policy", "mixed", "frozen"]
+ExploreMode = Literal["uniform", "policy", "mixed", "frozen", "env"]
 StartMode = Literal["cluster", "compare"]
 NewPolicyInit = Literal["from_best", "from_last", "random"]
 
@@ -25,7 +25,7 @@ MIXTURES: tuple[str, ...] = ("conjugate", "mlp")
 LIKELIHOODS: tuple[str, ...] = ("ess", "episode", "sum", "mean")
 CANDIDATE_INITS: tuple[str, ...] = ("copy_best", "random")
 MODEL_OPTIMIZERS: tuple[str, ...] = ("adam", "sgd")
-EXPLORE_MODES: tuple[str, ...] = ("uniform", "policy", "mixed", "frozen")
+EXPLORE_MODES: tuple[str, ...] = ("uniform", "policy", "mixed", "frozen", "env")
 START_MODES: tuple[str, ...] = ("cluster", "compare")
 NEW_POLICY_INITS: tuple[str, ...] = ("from_best", "from_last", "random")
 #: The task sequences of ``schedule.kind`` and the orders of ``schedule.order``.

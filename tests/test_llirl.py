@@ -200,11 +200,11 @@ def test_method_model_overrides_the_env_model(tmp_path):
 
 
 def test_an_env_config_sets_the_exploration_and_the_noise_the_method_leaves_open(tmp_path):
-    """Type II's env config asks for the trained policy as explorer and Gaussian noise; the
+    """Type II's env config asks for its own explorer (waypoints) and Gaussian noise; the
     method's own setting wins when given; Type I keeps the defaults (uniform, Student-t 4)."""
     puddle = ("env=navigation/puddle", "method=llirl")
     r = build_run(compose_config(*TINY, *puddle), tmp_path / "a")
-    assert r.method.explore == "policy" and r.method.mixture.noise_dof is None
+    assert r.method.explore == "env" and r.method.mixture.noise_dof is None
     r = build_run(compose_config(*TINY, *puddle, "method.explore=uniform",
                                  "method.mixture.noise_dof=8"), tmp_path / "b")  # fmt: skip
     assert r.method.explore == "uniform" and r.method.mixture.noise_dof == 8.0

@@ -118,7 +118,13 @@ class EpisodeCollector(BaseCollector):
 
     @torch.no_grad()
     def rollout(self) -> TensorDictBase:
-        """Runs one batch of episodes and returns it as a ``[m, T]`` tensordict."""
+        """Runs one batch of episodes and returns it as a ``[m, T]`` tensordict.
+
+        A policy with state of its own across steps (a waypoint explorer) is told that a batch
+        begins: ``policy.begin_rollout(rows, device)`` when it has that method."""
+        begin = getattr(self.policy, "begin_rollout", None)
+        if callable(begin):
+            begin(self.num_rows, self.env.device or "cpu")
         data = self._fast_rollout() if self._fast_env is not None else self._env_rollout()
         valid = data.get(("collector", "mask"))
         m = self.num_rows

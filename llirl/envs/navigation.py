@@ -17,11 +17,14 @@ import torch
 from llirl.envs.batched import BatchedTaskEnv
 from llirl.envs.tasks import (
     PUDDLE_RADII,
+    TASK_HIGH,
+    TASK_LOW,
     BothTaskSampler,
     GoalTaskSampler,
     PuddleTaskSampler,
     TaskSampler,
 )
+from llirl.policies.waypoints import WaypointExplorer
 
 Variant = Literal["goal", "puddle", "both"]
 
@@ -149,6 +152,15 @@ class NavigationEnv(BatchedTaskEnv):
         # Puddles far outside the square until a task is set: no blocking.
         parked = torch.full((6,), 10.0)
         return parked if self.variant == "puddle" else torch.cat([parked, torch.tensor([0.5, 0.5])])
+
+    def exploration_policy(self, generator: torch.Generator | None = None) -> WaypointExplorer:
+        """LLIRL's explorer when ``explore: env``: waypoints uniform in the square the goals and
+        puddle centres are drawn from, approached at full speed with uniform noise, so that the
+        exploration sees the whole region where the tasks can differ, the same way each period
+        (see :mod:`llirl.policies.waypoints`)."""
+        return WaypointExplorer(
+            -MAX_SPEED, MAX_SPEED, (TASK_LOW, TASK_LOW), (TASK_HIGH, TASK_HIGH), generator=generator
+        )
 
     def task_sampler(self) -> TaskSampler:
         """The paper's task distribution for this variant."""

@@ -104,7 +104,8 @@ class LLIRL(LifelongMethod):
         model: environment-model form (``g1``/``g2``/``g3``); ``None`` takes the env config's.
         explore_episodes: exploration batches (of ``m`` episodes) per period; ``None`` takes the
             environment config's ``explore_episodes``.
-        explore: the behaviour policy of the exploration: ``"uniform"`` (the paper),
+        explore: the behaviour policy of the exploration: ``"uniform"`` (the paper), ``"env"``
+            (the environment's own explorer, its ``exploration_policy(generator)``),
             ``"policy"`` (the policy trained last), ``"mixed"`` (half the episodes each) or
             ``"frozen"`` (see :class:`ExplorationPolicy`); ``None`` takes the environment
             config's ``explore`` (``"uniform"`` unless it says otherwise).
@@ -183,8 +184,10 @@ class LLIRL(LifelongMethod):
         self.kind = check_model(kind, "env.model")
         if self.explore_episodes is None:
             self.explore_episodes = run.info.explore_episodes
+        explore_key = "method.explore"
         if self.explore is None:
             self.explore = cast(ExploreMode, run.info.explore)  # refused by the explorer if bad
+            explore_key = "env.explore"
         settings = dict(self.mixture_settings)
         if _takes_env_noise(self.family):
             settings["noise_dof"] = run.info.noise_dof
@@ -202,8 +205,11 @@ class LLIRL(LifelongMethod):
         uniform = UniformPolicy(
             env.action_low, env.action_high, env.act_dim, generator=run.generators["explore"]
         )
+        own = None
+        if self.explore == "env":
+            own = env_explorer(env, run.generators["explore"], explore_key)
         behaviour = ExplorationPolicy(
-            uniform, run.actor, mode=self.explore, generator=run.generators["explore"]
+            uniform, run.actor, mode=self.explore, generator=run.generators["explore"], own=own
         )
         explorer = EpisodeCollector(run.env, behaviour)
         self.inference = ClusterInferenceHook(
@@ -244,6 +250,8 @@ class LLIRL(LifelongMethod):
         base = env.base_env if isinstance(env, TransformedEnv) else env
         bounds = (float(base.action_low), float(base.action_high))
         behaviour: Any = UniformPolicy(*bounds, base.act_dim, generator=generator)
+        if self.explore == "env":  # the env's own explorer, on the evaluation's stream
+            behaviour = env_explorer(base, generator, "method.explore")
         snapshot = getattr(self.inference.behaviour, "snapshot", None)
         if snapshot is not None:  # a frozen explorer judges every task with its own behaviour
             behaviour = ExplorationPolicy(behaviour, snapshot, mode="policy", generator=generator)
@@ -293,6 +301,19 @@ class LLIRL(LifelongMethod):
         # L after the last finished period: clusters opened by an unfinished one do not count.
         num_clusters = self.records[done - 1]["num_clusters"] if done else 0
         return {"num_clusters": num_clusters, "assignments": assignments}
+
+
+def env_explorer(env: Any, generator: torch.Generator, key: str) -> Any:
+    """The environment's own explorer (``explore="env"``): ``env.exploration_policy(generator)``,
+    refused with the setting named when the environment has none."""
+    factory = getattr(env, "exploration_policy", None)
+    if not callable(factory):
+        raise ConfigError(
+            key,
+            f"'env' needs an environment with an exploration_policy(generator) method; "
+            f"{type(env).__name__} has none (use uniform, policy, mixed or frozen)",
+        )
+    return factory(generator)
 
 
 def _entries(setting: str, names: list[str], actor: torch.nn.Module) -> list[str]:

@@ -1,4 +1,4 @@
-"""Policies: the Gaussian MLP actor and the uniform exploration policy."""
+"""Policies: the Gaussian MLP actor, the uniform and the waypoint exploration policies."""
 
 from typing import TYPE_CHECKING
 
@@ -12,11 +12,13 @@ if TYPE_CHECKING:
         mlp,
     )
     from llirl.policies.recurrent import RecurrentGaussianActor
+    from llirl.policies.waypoints import WaypointExplorer
 
 _EXPORTS = {
     "GaussianMLPActor": "llirl.policies.gaussian",
     "RecurrentGaussianActor": "llirl.policies.recurrent",
     "UniformPolicy": "llirl.policies.gaussian",
+    "WaypointExplorer": "llirl.policies.waypoints",
     "diagonal_normal_log_prob": "llirl.policies.gaussian",
     "mlp": "llirl.policies.gaussian",
 }
@@ -24,6 +26,7 @@ __all__ = [
     "GaussianMLPActor",
     "RecurrentGaussianActor",
     "UniformPolicy",
+    "WaypointExplorer",
     "diagonal_normal_log_prob",
     "mlp",
 ]

@@ -8,6 +8,10 @@ But the policy trained last changes from period to period, and data gathered by 
 behaviour looks like a different environment. The frozen explorer keeps one behaviour for the
 whole run: the policy as the first period left it (heading where that task's reward was), a
 snapshot that never trains again, so that what differs between periods' data is the task.
+An environment that knows where its tasks differ can name its own explorer instead
+(``explore="env"``: its ``exploration_policy(generator)``, for navigation a
+:class:`~llirl.policies.waypoints.WaypointExplorer` over the task region), the same in every
+period.
 """
 
 from __future__ import annotations
@@ -50,8 +54,12 @@ class ExplorationPolicy(TensorDictModuleBase):
             a ``sample(observation) -> (action, log_prob)`` method.
 
     Keyword Args:
-        mode: ``"uniform"`` (the paper), ``"policy"``, ``"mixed"`` or ``"frozen"`` (uniform until
-            :meth:`freeze`, then a fixed snapshot of the actor). Defaults to ``"uniform"``.
+        mode: ``"uniform"`` (the paper), ``"policy"``, ``"mixed"``, ``"frozen"`` (uniform until
+            :meth:`freeze`, then a fixed snapshot of the actor) or ``"env"`` (``own``).
+            Defaults to ``"uniform"``.
+        own: the environment's own explorer (``mode="env"``), a policy with a
+            ``sample(observation)`` method (and ``begin_rollout(rows, device)`` if it keeps
+            state across steps).
         generator: the generator the actor (or its snapshot) samples from while exploring.
     """
 
@@ -62,13 +70,17 @@ class ExplorationPolicy(TensorDictModuleBase):
         *,
         mode: ExploreMode = "uniform",
         generator: torch.Generator | None = None,
+        own: Any = None,
     ) -> None:
         super().__init__()
         if mode not in EXPLORE_MODES:
             raise ValueError(f"explore must be one of {EXPLORE_MODES}, got {mode!r}")
-        if mode != "uniform" and not callable(getattr(actor, "sample", None)):
+        if mode == "env" and not callable(getattr(own, "sample", None)):
+            raise TypeError("explore='env' needs the env's own explorer (own=) with sample()")
+        if mode not in ("uniform", "env") and not callable(getattr(actor, "sample", None)):
             raise TypeError(f"explore={mode!r} needs an actor with a sample(observation) method")
         self.uniform, self.mode, self.generator = uniform, mode, generator
+        self.own = own
         object.__setattr__(self, "actor", actor)  # not a child: the learner owns its weights
         object.__setattr__(self, "snapshot", None)  # the frozen explorer, once taken
         self.in_keys, self.out_keys = list(uniform.in_keys), list(uniform.out_keys)
@@ -91,8 +103,17 @@ class ExplorationPolicy(TensorDictModuleBase):
         """The snapshot's weights (for a checkpoint), ``None`` before :meth:`freeze`."""
         return None if self.snapshot is None else dict(self.snapshot.state_dict())
 
+    def begin_rollout(self, rows: int, device: torch.device | str = "cpu") -> None:
+        """Passes the start of a batch on to the env's own explorer (``mode="env"``)."""
+        begin = getattr(self.own, "begin_rollout", None)
+        if self.mode == "env" and callable(begin):
+            begin(rows, device)
+
     @torch.no_grad()
     def sample(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        if self.mode == "env":
+            action, log_prob = self.own.sample(observation)
+            return action, log_prob
         if self.mode == "uniform" or self.awaits_freeze:
             return self.uniform.sample(observation)
         actor = self.actor if self.snapshot is None else self.snapshot

@@ -8,7 +8,8 @@ variant: puddle
 horizon: 100                  # H: the time limit of an episode
 model: g2                     # the environment-model form LLIRL clusters with
 explore_episodes: 1           # LLIRL's exploration batches per period (method.explore_episodes: null)
-explore: policy               # LLIRL explores with the policy trained last (method.explore: null): it walks
-                              # where the puddles lie, which uniform actions reach on 0.1-2% of their steps
-noise_dof: .inf               # Gaussian environment-model noise (method.noise_dof: null): the steps a puddle
+explore: env                  # LLIRL explores with the env's own explorer (method.explore: null): waypoints
+                              # all over the square the puddles lie in, the same way every period; uniform
+                              # actions from the start reach a puddle on 0.1-2% of their steps
+noise_dof: .inf               # Gaussian environment-model noise (method.mixture.noise_dof: null): the steps a puddle
                               # slows are the evidence here, not outliers to weigh down

@@ -1,0 +1,87 @@
+"""The waypoint explorer: an env's own explorer that covers the region where its tasks differ."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from llirl.collectors.episodes import EpisodeCollector
+from llirl.envs.navigation import NavigationEnv
+from llirl.policies import UniformPolicy, WaypointExplorer
+from llirl.policies.exploration import ExplorationPolicy
+
+
+def _explorer(seed: int = 0, **kwargs) -> WaypointExplorer:
+    g = torch.Generator().manual_seed(seed)
+    return WaypointExplorer(-0.1, 0.1, (-0.5, -0.5), (0.5, 0.5), generator=g, **kwargs)
+
+
+def test_actions_head_for_the_waypoint_within_the_bounds():
+    """Without noise the action is the clipped step to the waypoint; with it, still in bounds."""
+    still = _explorer(noise=0.0)
+    still.begin_rollout(3)
+    assert still.waypoint is not None
+    position = torch.zeros(3, 2)
+    action, log_prob = still.sample(position)
+    expected = (still.waypoint - position).clamp(-0.1, 0.1)
+    assert torch.equal(action, expected) and log_prob.shape == (3,)
+    noisy = _explorer(noise=1.0)
+    actions = torch.cat([noisy.sample(torch.rand(8, 2) - 0.5)[0] for _ in range(50)])
+    assert bool((actions.abs() <= 0.1).all()) and float(actions.std()) > 0.03
+
+
+def test_a_waypoint_is_renewed_when_reached_or_held_too_long():
+    explorer = _explorer(noise=0.0, hold=3)
+    explorer.begin_rollout(2)
+    assert explorer.waypoint is not None
+    first = explorer.waypoint.clone()
+    explorer.sample(torch.stack([first[0], torch.tensor([9.0, 9.0])]))  # row 0 is there
+    assert not torch.equal(explorer.waypoint[0], first[0])
+    assert torch.equal(explorer.waypoint[1], first[1])
+    for _ in range(3):  # row 1 never gets there: renewed after hold steps
+        explorer.sample(torch.full((2, 2), 9.0))
+    assert not torch.equal(explorer.waypoint[1], first[1])
+
+
+def test_a_batch_depends_on_the_generator_only_and_covers_the_task_region():
+    """Each rollout starts afresh (the collector calls ``begin_rollout``): equal generator states
+    give equal batches. From Type II's start, the explorer spreads over the square where the
+    puddles lie, where uniform actions stay near the corner they start in."""
+    env = NavigationEnv("puddle", batch_size=16)
+    batches = []
+    for _ in range(2):
+        explorer = _explorer(seed=4)
+        collector = EpisodeCollector(env, explorer)
+        collector.rollout()  # a batch that leaves its waypoints behind
+        batches.append(collector.rollout().get("observation"))
+    assert torch.equal(*batches)
+    positions = batches[0].reshape(-1, 2)
+    uniform = EpisodeCollector(env, UniformPolicy(-0.1, 0.1, 2, generator=torch.Generator()))
+    walk = uniform.rollout().get("observation").reshape(-1, 2)
+    quadrants = [((positions[:, 0] > 0) == right) & ((positions[:, 1] > 0) == up)
+                 for right in (False, True) for up in (False, True)]  # fmt: skip
+    shares = [float(q.float().mean()) for q in quadrants]
+    assert min(shares) > 0.1, shares
+    assert float((walk > 0).all(-1).float().mean()) < 0.05  # the walk rarely reaches (+, +)
+
+
+def test_the_env_mode_needs_an_explorer_and_passes_the_batch_start_on():
+    uniform = UniformPolicy(-0.1, 0.1, 2)
+    with pytest.raises(TypeError, match="own explorer"):
+        ExplorationPolicy(uniform, None, mode="env")
+    own = _explorer()
+    behaviour = ExplorationPolicy(uniform, None, mode="env", own=own)
+    behaviour.begin_rollout(5)
+    assert own.waypoint is not None and own.waypoint.shape == (5, 2)
+    assert behaviour.sample(torch.zeros(5, 2))[0].shape == (5, 2)
+
+
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [((0.1, -0.1, (0.0,), (1.0,)), "high > low"), ((-1, 1, (0.0,), (0.0,)), "region_high"),
+     ((-1, 1, (0.0, 0.0), (1.0,)), "same"), ((-1, 1, (0.0,), (1.0,), {"hold": 0}), "hold")],
+)  # fmt: skip
+def test_bad_settings_are_refused(args, match):
+    kwargs = args[4] if len(args) > 4 else {}
+    with pytest.raises(ValueError, match=match):
+        WaypointExplorer(*args[:4], **kwargs)
