@@ -104,7 +104,7 @@ CHOICES: dict[str, tuple[Any, ...]] = {
     "model_optimizer": MODEL_OPTIMIZERS,
     "new_policy_init": NEW_POLICY_INITS,
     "start": START_MODES,
-    "model": (None, "g1", "g2", "g3"),
+    "model": (None, "g1", "g2", "g3", "gr"),
 }
 
 

@@ -89,7 +89,7 @@ class LocomotionEnvSchema:
     robot: str = MISSING
     horizon: int = 100
     velocity_range: Optional[list[float]] = None  # noqa: UP045
-    model: str = "g1"
+    model: str = "gr"
     explore_episodes: int = 3
     explore: Optional[str] = None  # noqa: UP045
     noise_dof: Optional[float] = None  # noqa: UP045
@@ -104,7 +104,7 @@ class DMControlEnvSchema:
     velocity_range: list[float] = MISSING
     alive_bonus: float = 0.0
     velocity_coef: float = 1.0
-    model: str = "g1"
+    model: str = "gr"
     explore_episodes: int = 3
     explore: Optional[str] = None  # noqa: UP045
     noise_dof: Optional[float] = None  # noqa: UP045

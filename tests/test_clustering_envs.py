@@ -74,15 +74,18 @@ def test_stock_mountain_car_with_its_own_999_step_episodes(seed):
     assert adjusted_rand_score(TRUTH, inference.assignments) >= 0.8, inference.assignments
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("robot", ["halfcheetah", "hopper"])
+@pytest.mark.parametrize(
+    "robot", ["ant", pytest.param("halfcheetah", marks=pytest.mark.slow),
+              pytest.param("hopper", marks=pytest.mark.slow)],
+)  # fmt: skip
 def test_locomotion_target_velocities_recurring(robot):
     """Three target velocities recurring over 9 periods, the env config's exploration (3 uniform
-    batches of 16 episodes), the reward model ``g1``, the mixture with its defaults: the
-    velocities are found (K or K + 1 clusters) on two seeds."""
+    batches of 16 episodes) and model (``gr``: the reward from the step's forward velocity), the
+    mixture with its defaults: the velocities are the clusters on two seeds."""
     from llirl.envs import LocomotionEnv
 
-    velocities = {"halfcheetah": (0.2, 0.8, 1.4), "hopper": (0.1, 0.5, 0.9)}[robot]
+    velocities = {"ant": (0.05, 0.25, 0.45), "halfcheetah": (0.2, 0.8, 1.4),
+                  "hopper": (0.1, 0.5, 0.9)}[robot]  # fmt: skip
     truth = [0, 1, 2, 1, 0, 2, 1, 0, 2]
     for seed in (0, 1):
         env = LocomotionEnv(robot, batch_size=16, generator=torch.Generator().manual_seed(seed))
@@ -92,8 +95,7 @@ def test_locomotion_target_velocities_recurring(robot):
         mixture, found = None, []
         for k in truth:
             env.set_task(torch.tensor([velocities[k]]))
-            parts = [build_windows(explorer.rollout(), "g1", 1, action_bounds=(-1.0, 1.0))
-                     for _ in range(3)]  # fmt: skip
+            parts = [build_windows(explorer.rollout(), "gr", 1) for _ in range(3)]
             x = torch.cat([p[0] for p in parts])
             y = torch.cat([p[1] for p in parts])
             episodes = torch.cat([p[2] + 16 * i for i, p in enumerate(parts)])
@@ -101,5 +103,38 @@ def test_locomotion_target_velocities_recurring(robot):
                 models = torch.Generator().manual_seed(seed)
                 mixture = EnvModelMixture(x.shape[1], 1, generator=models)
             found.append(mixture.infer(x, y, episodes).cluster)
-        assert mixture is not None and mixture.num_clusters in (3, 4), found
-        assert adjusted_rand_score(truth, found) >= 0.8, (seed, found)
+        assert mixture is not None and mixture.num_clusters == 3, found
+        assert adjusted_rand_score(truth, found) == 1.0, (seed, found)
+
+
+def test_gr_windows_are_the_velocities_and_their_rewards():
+    """``gr`` reads what the reward was computed from: on the velocity tasks the step's ``v_x``,
+    and the reward is ``alive - c |v_x - v_goal|`` of it on every valid step; the torchrl path
+    (``env.rollout``) publishes the same entry."""
+    from llirl.envs import LocomotionEnv
+
+    env = LocomotionEnv("hopper", batch_size=4, horizon=20,
+                        generator=torch.Generator().manual_seed(0))  # fmt: skip
+    env.set_task(torch.tensor([0.7]))
+    collector = EpisodeCollector(
+        env, UniformPolicy(-1.0, 1.0, env.act_dim, generator=torch.Generator().manual_seed(1))
+    )
+    x, y, _ = build_windows(collector.rollout(), "gr", 1)
+    assert x.shape[1] == 1 and x.shape[0] == y.shape[0] > 0
+    expected = env.alive_bonus - env.velocity_coef * (x - 0.7).abs()
+    torch.testing.assert_close(y, expected)
+    x2, y2, _ = build_windows(collector.rollout(), "gr", 2)  # two steps a sample
+    assert x2.shape[1] == y2.shape[1] == 2
+    torch.testing.assert_close(y2, env.alive_bonus - env.velocity_coef * (x2 - 0.7).abs())
+    data = env.rollout(5)
+    assert data.get(("next", "reward_input")).shape == (4, 5, 1)
+
+
+def test_gr_on_an_env_without_a_reward_input_is_refused_naming_the_setting(tmp_path):
+    from llirl.errors import ConfigError
+    from llirl.trainer import build_run
+    from tests.conftest import TINY, compose_config
+
+    with pytest.raises(ConfigError) as info:
+        build_run(compose_config(*TINY, "method=llirl", "method.model=gr"), tmp_path)
+    assert info.value.key == "method.model" and "reward input" in str(info.value)

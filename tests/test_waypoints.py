@@ -85,3 +85,27 @@ def test_bad_settings_are_refused(args, match):
     kwargs = args[4] if len(args) > 4 else {}
     with pytest.raises(ValueError, match=match):
         WaypointExplorer(*args[:4], **kwargs)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_type_ii_layouts_recurring_are_found_with_the_envs_explorer_and_the_defaults(seed):
+    """Type II's env config: its own explorer (``explore: env``), Gaussian noise, the default
+    evidence. Three puddle layouts from the paper's distribution recurring over 12 periods, one
+    batch of 16 episodes a period: the layouts are the clusters."""
+    from sklearn.metrics import adjusted_rand_score
+
+    from llirl.mixture import EnvModelMixture, build_windows
+
+    env = NavigationEnv("puddle", batch_size=16)
+    layouts = env.task_sampler().sample(3, generator=torch.Generator().manual_seed(100 + seed))
+    truth = [0, 1, 2, 1, 0, 2, 1, 0, 2, 0, 1, 2]
+    explorer = EpisodeCollector(env, env.exploration_policy(torch.Generator().manual_seed(seed)))
+    mixture = EnvModelMixture(4, 2, noise_dof=float("inf"),
+                              generator=torch.Generator().manual_seed(seed))  # fmt: skip
+    found = []
+    for k in truth:
+        env.set_task(layouts[k])
+        x, y, episodes = build_windows(explorer.rollout(), "g2", 1, action_bounds=(-0.1, 0.1))
+        found.append(mixture.infer(x, y, episodes).cluster)
+    assert adjusted_rand_score(truth, found) == 1.0, found
+    assert mixture.num_clusters == 3

@@ -26,7 +26,7 @@ from torchrl.collectors import BaseCollector
 from torchrl.envs import EnvBase, TransformedEnv
 
 from llirl.collectors.layout import as_episodes
-from llirl.envs.batched import BatchedTaskEnv
+from llirl.envs.batched import REWARD_INPUT, BatchedTaskEnv
 from llirl.transforms.task_schedule import TaskSchedule
 
 
@@ -143,6 +143,7 @@ class EpisodeCollector(BaseCollector):
         alive = torch.ones(self.num_rows, dtype=torch.bool, device=obs.device)
         steps: list[tuple[Any, ...]] = []
         windows: list[torch.Tensor] = []
+        reward_inputs: list[torch.Tensor] = []
         window = obs.unsqueeze(1).expand(-1, self.history, -1) if self.history > 1 else None
         for _ in range(self.max_steps):
             if window is not None:
@@ -152,6 +153,8 @@ class EpisodeCollector(BaseCollector):
                 action, log_prob = self._sample(obs)
             next_obs, reward, terminated, truncated = env.advance(action)
             steps.append((obs, action, log_prob, next_obs, reward, terminated, truncated, alive))
+            if env.reward_input_dim:
+                reward_inputs.append(env.reward_input())
             obs = next_obs
             if window is not None:
                 window = torch.cat([window[:, 1:], next_obs.unsqueeze(1)], dim=1)
@@ -182,6 +185,8 @@ class EpisodeCollector(BaseCollector):
             out["action_log_prob"] = torch.stack(cols[2], 1)
         if windows:
             out["observation_history"] = torch.stack(windows, 1)
+        if reward_inputs:
+            out["next"][REWARD_INPUT] = torch.stack(reward_inputs, 1)
         return TensorDict(out, batch_size=mask.shape, device=obs.device)
 
     def _env_rollout(self) -> TensorDictBase:

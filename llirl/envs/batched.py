@@ -17,6 +17,9 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+#: The key of what a step's reward was computed from (``BatchedTaskEnv.reward_input``).
+REWARD_INPUT = "reward_input"
+
 
 class BatchedTaskEnv(EnvBase):
     """Base class of the project's batched, task-conditioned environments.
@@ -35,6 +38,10 @@ class BatchedTaskEnv(EnvBase):
     task_dim: int
     obs_dim: int
     act_dim: int
+    #: Width of what the reward depends on, published after every step as
+    #: ``("next", "reward_input")`` (:meth:`reward_input`); 0: nothing published. The environment
+    #: model ``gr`` predicts the reward from it.
+    reward_input_dim: int = 0
 
     def __init__(
         self,
@@ -54,10 +61,10 @@ class BatchedTaskEnv(EnvBase):
         self.horizon = int(horizon)
         self.action_low = float(action_low)
         self.action_high = float(action_high)
-        self.observation_spec = Composite(
-            observation=Unbounded(shape=(m, self.obs_dim), device=self.device),
-            shape=(m,),
-        )
+        observed = {"observation": Unbounded(shape=(m, self.obs_dim), device=self.device)}
+        if self.reward_input_dim:
+            observed[REWARD_INPUT] = Unbounded(shape=(m, self.reward_input_dim), device=self.device)
+        self.observation_spec = Composite(observed, shape=(m,))
         self.action_spec = Bounded(
             low=self.action_low,
             high=self.action_high,
@@ -90,6 +97,11 @@ class BatchedTaskEnv(EnvBase):
     @abc.abstractmethod
     def _transition(self, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Advances every row by one step; returns ``(reward [m], terminated [m] bool)``."""
+
+    def reward_input(self) -> torch.Tensor | None:
+        """What the last step's reward of every row was computed from, ``[m, reward_input_dim]``
+        (zeros before the first step), or ``None`` when the environment publishes nothing."""
+        return None
 
     # ------------------------------------------------------------------------------- tasks
     @property
@@ -151,30 +163,25 @@ class BatchedTaskEnv(EnvBase):
             rows = tensordict.get("_reset").reshape(self.num_rows).to(torch.bool)
         obs = self.reset_rows(rows)
         false = torch.zeros(self.num_rows, 1, dtype=torch.bool, device=self.device)
-        return TensorDict(
-            {
-                "observation": obs,
-                "done": false,
-                "terminated": false.clone(),
-                "truncated": false.clone(),
-            },
-            batch_size=self.batch_size,
-            device=self.device,
-        )
+        out = {"observation": obs, "done": false, "terminated": false.clone(),
+               "truncated": false.clone()}  # fmt: skip
+        if self.reward_input_dim:
+            out[REWARD_INPUT] = obs.new_zeros(self.num_rows, self.reward_input_dim)
+        return TensorDict(out, batch_size=self.batch_size, device=self.device)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         obs, reward, terminated, truncated = self.advance(tensordict.get("action"))
-        return TensorDict(
-            {
-                "observation": obs,
-                "reward": reward.unsqueeze(-1),
-                "done": (terminated | truncated).unsqueeze(-1),
-                "terminated": terminated.unsqueeze(-1),
-                "truncated": truncated.unsqueeze(-1),
-            },
-            batch_size=self.batch_size,
-            device=self.device,
-        )
+        out = {
+            "observation": obs,
+            "reward": reward.unsqueeze(-1),
+            "done": (terminated | truncated).unsqueeze(-1),
+            "terminated": terminated.unsqueeze(-1),
+            "truncated": truncated.unsqueeze(-1),
+        }
+        reward_input = self.reward_input()
+        if reward_input is not None:
+            out[REWARD_INPUT] = reward_input
+        return TensorDict(out, batch_size=self.batch_size, device=self.device)
 
     def _set_seed(self, seed: int | None) -> None:
         # The dynamics are deterministic; all randomness is in the tasks and the policies,
@@ -182,4 +189,4 @@ class BatchedTaskEnv(EnvBase):
         return None
 
 
-__all__ = ["BatchedTaskEnv"]
+__all__ = ["REWARD_INPUT", "BatchedTaskEnv"]

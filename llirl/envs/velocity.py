@@ -43,6 +43,8 @@ class VelocityTaskEnv(BatchedTaskEnv):
     """
 
     task_dim = 1
+    #: The reward is ``alive - c |v_x - v_goal|``: ``v_x`` is what it depends on.
+    reward_input_dim = 1
 
     def __init__(
         self,
@@ -60,6 +62,11 @@ class VelocityTaskEnv(BatchedTaskEnv):
         m = self.num_rows
         self._finished = np.zeros(m, dtype=bool)
         self._elapsed = np.zeros(m, dtype=np.int64)
+        self._velocity = np.zeros(m, dtype=np.float32)
+
+    def reward_input(self) -> torch.Tensor:
+        """Every row's ``v_x`` of the last control step, ``[m, 1]`` (0 for a finished row)."""
+        return torch.from_numpy(self._velocity.copy()).unsqueeze(-1).to(self.device)
 
     def default_task(self) -> torch.Tensor:
         low, high = self.velocity_range
@@ -78,6 +85,7 @@ class VelocityTaskEnv(BatchedTaskEnv):
         """Marks the rows ``index`` as running again (called by ``_reset_state``)."""
         self._finished[index] = False
         self._elapsed[index] = 0
+        self._velocity[index] = 0.0
 
     def running_rows(self) -> list[int]:
         """The rows whose episode has not finished."""
@@ -94,6 +102,7 @@ class VelocityTaskEnv(BatchedTaskEnv):
         finished, elapsed = self._finished, self._elapsed  # in place: no module __setattr__
         terminated = ~(healthy | finished)
         reward[finished] = 0.0
+        self._velocity[:] = np.where(finished, 0.0, velocity)
         elapsed += 1
         finished |= terminated | (elapsed >= self.horizon)
         return (

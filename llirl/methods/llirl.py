@@ -41,7 +41,7 @@ from llirl.methods.llirl_hooks import (
 from llirl.mixture.conjugate import EnvModelMixture
 from llirl.mixture.mixture import InferenceResult, MixtureBase
 from llirl.mixture.mlp import MLPEnvMixture
-from llirl.mixture.models import check_model, output_dim
+from llirl.mixture.models import check_model, input_dim, output_dim
 from llirl.periods import metrics as names
 from llirl.policies.exploration import ExplorationPolicy
 from llirl.policies.gaussian import UniformPolicy
@@ -192,10 +192,11 @@ class LLIRL(LifelongMethod):
         if _takes_env_noise(self.family):
             settings["noise_dof"] = run.info.noise_dof
         seed = run.info.seed
-        dims = (
-            self.window * (env.obs_dim + env.act_dim),
-            self.window * output_dim(kind, env.obs_dim),
-        )
+        try:
+            width = input_dim(kind, env.obs_dim, env.act_dim, getattr(env, "reward_input_dim", 0))
+        except ValueError as exc:
+            raise ConfigError("method.model" if self.model else "env.model", str(exc)) from exc
+        dims = (self.window * width, self.window * output_dim(kind, env.obs_dim))
         models = make_generator(seed, "models")
         self.mixture = self.family(*dims, generator=models, device=env.device, **settings)
         self.library = PolicyLibrary(

@@ -30,7 +30,7 @@ from llirl.errors import NumericalError
 from llirl.methods.library import OptimizerShare, PolicyLibrary
 from llirl.methods.start_rule import START_CANDIDATES, StartRule
 from llirl.mixture.mixture import InferenceResult, Mixture
-from llirl.mixture.models import WINDOW_KEYS, build_windows, check_model
+from llirl.mixture.models import build_windows, check_model, window_keys
 from llirl.periods.hooks import PeriodClock
 from llirl.periods.state import LifelongState
 from llirl.policies.exploration import sampling_from
@@ -50,7 +50,7 @@ def exploration_windows(
     xs, ys, eps, steps, offset = [], [], [], 0, 0
     for _ in range(batches):
         batch = draw()
-        require_keys(batch, WINDOW_KEYS, "the exploration batch")
+        require_keys(batch, window_keys(model), "the exploration batch")
         episodes = as_episodes(batch, mask_key=mask_key)
         steps += int(episodes.get(MASK_KEY).sum())
         x, y, ep = build_windows(episodes, model, window, action_bounds=action_bounds)

@@ -2,7 +2,11 @@
 
 An environment model maps a window of ``h`` consecutive state-action pairs
 ``x = [s_1, a_1, ..., s_h, a_h]`` to the matching rewards (``g1``), next states (``g2``) or both
-interleaved (``g3``: ``[r_1, s'_1, ..., r_h, s'_h]``). Windows are cut inside episodes only.
+interleaved (``g3``: ``[r_1, s'_1, ..., r_h, s'_h]``). ``gr`` maps what the environment says each
+step's reward was computed from (``("next", "reward_input")``, for the locomotion tasks the
+step's forward velocity) to the rewards: where the tasks change the reward only, through a
+quantity the environment knows (a target velocity), the model needs that quantity and nothing
+else. Windows are cut inside episodes only.
 """
 
 from __future__ import annotations
@@ -18,8 +22,8 @@ from torch import nn
 from llirl.collectors.layout import MASK_KEY, as_episodes, require_keys
 from llirl.policies.gaussian import mlp
 
-ModelKind = Literal["g1", "g2", "g3"]
-MODEL_KINDS: tuple[str, ...] = ("g1", "g2", "g3")
+ModelKind = Literal["g1", "g2", "g3", "gr"]
+MODEL_KINDS: tuple[str, ...] = ("g1", "g2", "g3", "gr")
 #: The entries :func:`build_windows` reads (besides the layout's mask or trajectory marks).
 WINDOW_KEYS: tuple[NestedKey, ...] = (
     "observation",
@@ -29,8 +33,15 @@ WINDOW_KEYS: tuple[NestedKey, ...] = (
 )
 
 
+#: The entry ``gr`` reads its inputs from.
+REWARD_INPUT_KEY: NestedKey = ("next", "reward_input")
 #: What each model predicts, for messages that list the valid kinds.
-MODEL_TARGETS: dict[str, str] = {"g1": "reward", "g2": "next observation", "g3": "both"}
+MODEL_TARGETS: dict[str, str] = {
+    "g1": "reward",
+    "g2": "next observation",
+    "g3": "both",
+    "gr": "reward from the env's reward input",
+}
 
 
 def check_model(kind: str, setting: str = "model") -> str:
@@ -49,7 +60,26 @@ def check_model(kind: str, setting: str = "model") -> str:
 def output_dim(kind: str, obs_dim: int) -> int:
     """Width of one step's target: 1 (reward), ``obs_dim`` (next state) or both."""
     check_model(kind, "kind")
-    return {"g1": 1, "g2": obs_dim, "g3": 1 + obs_dim}[kind]
+    return {"g1": 1, "g2": obs_dim, "g3": 1 + obs_dim, "gr": 1}[kind]
+
+
+def input_dim(kind: str, obs_dim: int, act_dim: int, reward_input_dim: int = 0) -> int:
+    """Width of one step's input: the state-action pair, or for ``gr`` the env's reward input
+    (refused when the environment publishes none)."""
+    check_model(kind, "kind")
+    if kind != "gr":
+        return obs_dim + act_dim
+    if reward_input_dim < 1:
+        raise ValueError(
+            "model 'gr' needs an environment that publishes its reward input "
+            "(reward_input_dim >= 1, ('next', 'reward_input')); this one does not: use g1"
+        )
+    return reward_input_dim
+
+
+def window_keys(kind: str) -> tuple[NestedKey, ...]:
+    """The entries :func:`build_windows` reads for ``kind``."""
+    return (*WINDOW_KEYS, REWARD_INPUT_KEY) if kind == "gr" else WINDOW_KEYS
 
 
 def build_windows(
@@ -67,7 +97,8 @@ def build_windows(
             ``("next", "observation")``, in any layout a torchrl collector writes: ``[m, T]``
             with a mask at ``mask_key``, or flat / ``[B, T]`` split on trajectory ids or done
             flags (see :func:`~llirl.collectors.layout.as_episodes`).
-        kind: ``"g1"``, ``"g2"`` or ``"g3"``.
+        kind: ``"g1"``, ``"g2"``, ``"g3"`` or ``"gr"`` (which also reads
+            ``("next", "reward_input")``).
         window: ``h``, the number of consecutive steps in one sample.
         action_bounds: ``(low, high)``: the actions are clipped to these before they enter the
             inputs, so that the models see the action the environment applied (a Gaussian
@@ -82,7 +113,7 @@ def build_windows(
     check_model(kind, "kind")
     if window < 1:
         raise ValueError(f"window must be >= 1, got {window}")
-    require_keys(batch, WINDOW_KEYS, "build_windows")
+    require_keys(batch, window_keys(kind), "build_windows")
     batch = as_episodes(batch, mask_key=mask_key)
     obs, act = batch.get("observation"), batch.get("action")
     if action_bounds is not None:
@@ -92,13 +123,19 @@ def build_windows(
     mask = batch.get(("collector", "mask"))
     steps = obs.shape[1]
     if steps < window:
+        width = (
+            batch.get(REWARD_INPUT_KEY).shape[-1] if kind == "gr" else obs.shape[-1] + act.shape[-1]
+        )
         return (
-            obs.new_zeros(0, window * (obs.shape[-1] + act.shape[-1])),
+            obs.new_zeros(0, window * width),
             obs.new_zeros(0, window * output_dim(kind, obs.shape[-1])),
             torch.zeros(0, dtype=torch.long),
         )
-    target = {"g1": reward, "g2": next_obs, "g3": torch.cat([reward, next_obs], -1)}[kind]
-    pairs = torch.cat([obs, act], -1)
+    if kind == "gr":
+        target, pairs = reward, batch.get(REWARD_INPUT_KEY).to(reward.dtype)
+    else:
+        target = {"g1": reward, "g2": next_obs, "g3": torch.cat([reward, next_obs], -1)}[kind]
+        pairs = torch.cat([obs, act], -1)
 
     def cut(x: torch.Tensor) -> torch.Tensor:
         # [m, T, d] -> [m, T - h + 1, h * d], steps in order inside each window
