@@ -153,8 +153,9 @@ class EpisodeCollector(BaseCollector):
                 action, log_prob = self._sample(obs)
             next_obs, reward, terminated, truncated = env.advance(action)
             steps.append((obs, action, log_prob, next_obs, reward, terminated, truncated, alive))
-            if env.reward_input_dim:
-                reward_inputs.append(env.reward_input())
+            published = env.reward_input() if env.reward_input_dim else None
+            if published is not None:
+                reward_inputs.append(published)
             obs = next_obs
             if window is not None:
                 window = torch.cat([window[:, 1:], next_obs.unsqueeze(1)], dim=1)
@@ -169,24 +170,25 @@ class EpisodeCollector(BaseCollector):
             truncated[:, -1] |= mask[:, -1] & ~terminated[:, -1]
         done = terminated | truncated
         reward = torch.stack(cols[4], 1) * mask
-        out = {
+        after: dict[str, torch.Tensor] = {
+            "observation": torch.stack(cols[3], 1),
+            "reward": reward.unsqueeze(-1),
+            "done": done.unsqueeze(-1),
+            "terminated": terminated.unsqueeze(-1),
+            "truncated": truncated.unsqueeze(-1),
+        }
+        if reward_inputs:
+            after[REWARD_INPUT] = torch.stack(reward_inputs, 1)
+        out: dict[str, Any] = {
             "observation": torch.stack(cols[0], 1),
             "action": torch.stack(cols[1], 1),
-            "next": {
-                "observation": torch.stack(cols[3], 1),
-                "reward": reward.unsqueeze(-1),
-                "done": done.unsqueeze(-1),
-                "terminated": terminated.unsqueeze(-1),
-                "truncated": truncated.unsqueeze(-1),
-            },
+            "next": after,
             "collector": {"mask": mask},
         }
         if cols[2][0] is not None:
             out["action_log_prob"] = torch.stack(cols[2], 1)
         if windows:
             out["observation_history"] = torch.stack(windows, 1)
-        if reward_inputs:
-            out["next"][REWARD_INPUT] = torch.stack(reward_inputs, 1)
         return TensorDict(out, batch_size=mask.shape, device=obs.device)
 
     def _env_rollout(self) -> TensorDictBase:
