@@ -115,27 +115,14 @@ def build_windows(
         raise ValueError(f"window must be >= 1, got {window}")
     require_keys(batch, window_keys(kind), "build_windows")
     batch = as_episodes(batch, mask_key=mask_key)
-    obs, act = batch.get("observation"), batch.get("action")
-    if action_bounds is not None:
-        act = act.clamp(*action_bounds)
-    reward = batch.get(("next", "reward"))
-    next_obs = batch.get(("next", "observation"))
+    pairs, target = _inputs_and_targets(batch, kind, action_bounds)
     mask = batch.get(("collector", "mask"))
-    steps = obs.shape[1]
-    if steps < window:
-        width = (
-            batch.get(REWARD_INPUT_KEY).shape[-1] if kind == "gr" else obs.shape[-1] + act.shape[-1]
-        )
+    if pairs.shape[1] < window:
         return (
-            obs.new_zeros(0, window * width),
-            obs.new_zeros(0, window * output_dim(kind, obs.shape[-1])),
+            pairs.new_zeros(0, window * pairs.shape[-1]),
+            pairs.new_zeros(0, window * target.shape[-1]),
             torch.zeros(0, dtype=torch.long),
         )
-    if kind == "gr":
-        target, pairs = reward, batch.get(REWARD_INPUT_KEY).to(reward.dtype)
-    else:
-        target = {"g1": reward, "g2": next_obs, "g3": torch.cat([reward, next_obs], -1)}[kind]
-        pairs = torch.cat([obs, act], -1)
 
     def cut(x: torch.Tensor) -> torch.Tensor:
         # [m, T, d] -> [m, T - h + 1, h * d], steps in order inside each window
@@ -143,8 +130,23 @@ def build_windows(
 
     # A window is valid when its last step is (the mask is a prefix of each row).
     valid = mask[:, window - 1 :]
-    rows = torch.arange(obs.shape[0], device=obs.device).unsqueeze(-1).expand(valid.shape)
+    rows = torch.arange(pairs.shape[0], device=pairs.device).unsqueeze(-1).expand(valid.shape)
     return cut(pairs)[valid], cut(target)[valid], rows[valid]
+
+
+def _inputs_and_targets(
+    batch: TensorDictBase, kind: str, action_bounds: tuple[float, float] | None
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Each step's model input and target ``([m, T, d_in], [m, T, d_out])`` of a padded batch."""
+    reward = batch.get(("next", "reward"))
+    if kind == "gr":
+        return batch.get(REWARD_INPUT_KEY).to(reward.dtype), reward
+    obs, act = batch.get("observation"), batch.get("action")
+    if action_bounds is not None:
+        act = act.clamp(*action_bounds)
+    next_obs = batch.get(("next", "observation"))
+    target = {"g1": reward, "g2": next_obs, "g3": torch.cat([reward, next_obs], -1)}[kind]
+    return torch.cat([obs, act], -1), target
 
 
 class EnvModel(nn.Module):
