@@ -15,7 +15,7 @@ likelihood: ess               # ess: in effective samples (the log predictive ov
                               # over episodes; sum: log of eq. 11's product; mean: per-sample mean x temperature
 temperature: 1.0              # scale of the mean log-likelihood (likelihood=mean only)
 hard_counts: false            # CRP table sizes: false sums posteriors (eq. 14), true counts assignments
-model: null                   # environment model g1|g2|g3; null: the env config's (env.model)
+model: null                   # environment model g1|g2|g3|gr; null: the env config's (env.model)
 explore_episodes: null        # uniform-policy batches of m episodes per period, for inference only;
                               # null: the env config's (env.explore_episodes: 1 navigation, 3 locomotion)
 explore: null                 # exploration's behaviour policy: uniform (the paper) | policy (the last

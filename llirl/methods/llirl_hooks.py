@@ -117,8 +117,9 @@ class ClusterInferenceHook(TrainerHookBase):
             collector writes (see :func:`~llirl.collectors.layout.as_episodes`).
 
     Keyword Args:
-        model: the environment-model form, ``"g1"``, ``"g2"`` or ``"g3"`` (any other name is
-            refused here, as is a ``library.shared`` name that ``actor`` lacks).
+        model: the environment-model form, ``"g1"``, ``"g2"``, ``"g3"`` or ``"gr"`` (the
+            reward from ``("next", "reward_input")``; any other name is refused here, as is a
+            ``library.shared`` name that ``actor`` lacks).
         window: ``h``, steps per model sample. Defaults to ``1``, as ``method=llirl`` (the paper:
             ``4``).
         explore_batches: exploration batches (of ``m`` episodes) per period. Defaults to ``1``.
