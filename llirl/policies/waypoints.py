@@ -21,12 +21,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import torch
-from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModuleBase
+
+from llirl.policies.gaussian import UniformPolicy
 
 
-class WaypointExplorer(TensorDictModuleBase):
-    """Heads for uniform random waypoints in a box of positions, with uniform action noise.
+class WaypointExplorer(UniformPolicy):
+    """Heads for uniform random waypoints in a box of positions, with uniform action noise: a
+    uniform policy (the same bounds, keys and generator) drawn towards a waypoint.
 
     The action of a row is ``clip(clip(waypoint - position) + u)``, ``u`` uniform in the action
     box times ``noise``, every clip to the action bounds: the position is read from the first
@@ -65,24 +66,20 @@ class WaypointExplorer(TensorDictModuleBase):
         action_key: str = "action",
         log_prob_key: str = "action_log_prob",
     ) -> None:
-        super().__init__()
-        if not high > low:
-            raise ValueError(f"need high > low, got low={low}, high={high}")
         if len(region_low) != len(region_high) or not region_low:
             raise ValueError("region_low and region_high need the same, non-zero length")
         if not all(b > a for a, b in zip(region_low, region_high, strict=True)):
             raise ValueError(f"need region_high > region_low, got {region_low}, {region_high}")
         if reach <= 0 or hold < 1 or noise < 0:
             raise ValueError(f"need reach > 0, hold >= 1, noise >= 0; got {reach}, {hold}, {noise}")
-        self.in_keys = [observation_key]
-        self.out_keys = [action_key, log_prob_key]
-        self.low, self.high = float(low), float(high)
+        super().__init__(low, high, len(region_low), generator=generator,
+                         observation_key=observation_key, action_key=action_key,
+                         log_prob_key=log_prob_key)  # fmt: skip
         self.region = (
             torch.tensor(region_low, dtype=torch.float32),
             torch.tensor(region_high, dtype=torch.float32),
         )
         self.reach, self.hold, self.noise = float(reach), int(hold), float(noise)
-        self.generator = generator
         self.waypoint: torch.Tensor | None = None
         self.held: torch.Tensor | None = None
 
@@ -119,12 +116,6 @@ class WaypointExplorer(TensorDictModuleBase):
         action = (step + self.noise * half * (2 * u - 1)).clamp(self.low, self.high)
         # not a density the learner uses: the behaviour is deterministic given its stream
         return action, torch.zeros(rows, device=position.device)
-
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action, log_prob = self.sample(tensordict.get(self.in_keys[0]))
-        tensordict.set(self.out_keys[0], action)
-        tensordict.set(self.out_keys[1], log_prob)
-        return tensordict
 
 
 __all__ = ["WaypointExplorer"]
