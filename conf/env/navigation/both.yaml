@@ -8,7 +8,5 @@ variant: both
 horizon: 100                  # H: the time limit of an episode
 model: g3                     # the environment-model form LLIRL clusters with
 explore_episodes: 1           # LLIRL's exploration batches per period (method.explore_episodes: null)
-explore: env                  # LLIRL explores with the env's own explorer (method.explore: null): waypoints
-                              # all over the square the goals and puddles lie in
 noise_dof: .inf               # Gaussian environment-model noise (method.mixture.noise_dof: null): the steps a puddle
                               # blocks are evidence of the layout, not outliers to weigh down
