@@ -75,36 +75,36 @@ def test_stock_mountain_car_with_its_own_999_step_episodes(seed):
 
 
 @pytest.mark.parametrize(
-    "robot", ["ant", pytest.param("halfcheetah", marks=pytest.mark.slow),
-              pytest.param("hopper", marks=pytest.mark.slow)],
+    ("robot", "seed"),
+    [("ant", 0), pytest.param("ant", 1, marks=pytest.mark.slow),
+     *[pytest.param(r, s, marks=pytest.mark.slow)
+       for r in ("halfcheetah", "hopper") for s in (0, 1)]],
 )  # fmt: skip
-def test_locomotion_target_velocities_recurring(robot):
+def test_locomotion_target_velocities_recurring(robot, seed):
     """Three target velocities recurring over 9 periods, the env config's exploration (3 uniform
     batches of 16 episodes) and model (``gr``: the reward from the step's forward velocity), the
-    mixture with its defaults: the velocities are the clusters on two seeds."""
+    mixture with its defaults: the velocities are the clusters."""
     from llirl.envs import LocomotionEnv
 
     velocities = {"ant": (0.05, 0.25, 0.45), "halfcheetah": (0.2, 0.8, 1.4),
                   "hopper": (0.1, 0.5, 0.9)}[robot]  # fmt: skip
     truth = [0, 1, 2, 1, 0, 2, 1, 0, 2]
-    for seed in (0, 1):
-        env = LocomotionEnv(robot, batch_size=16, generator=torch.Generator().manual_seed(seed))
-        explorer = EpisodeCollector(env, UniformPolicy(
-            env.action_low, env.action_high, env.act_dim,
-            generator=torch.Generator().manual_seed(seed)))  # fmt: skip
-        mixture, found = None, []
-        for k in truth:
-            env.set_task(torch.tensor([velocities[k]]))
-            parts = [build_windows(explorer.rollout(), "gr", 1) for _ in range(3)]
-            x = torch.cat([p[0] for p in parts])
-            y = torch.cat([p[1] for p in parts])
-            episodes = torch.cat([p[2] + 16 * i for i, p in enumerate(parts)])
-            if mixture is None:
-                models = torch.Generator().manual_seed(seed)
-                mixture = EnvModelMixture(x.shape[1], 1, generator=models)
-            found.append(mixture.infer(x, y, episodes).cluster)
-        assert mixture is not None and mixture.num_clusters == 3, found
-        assert adjusted_rand_score(truth, found) == 1.0, (seed, found)
+    env = LocomotionEnv(robot, batch_size=16, generator=torch.Generator().manual_seed(seed))
+    explorer = EpisodeCollector(env, UniformPolicy(
+        env.action_low, env.action_high, env.act_dim,
+        generator=torch.Generator().manual_seed(seed)))  # fmt: skip
+    mixture, found = None, []
+    for k in truth:
+        env.set_task(torch.tensor([velocities[k]]))
+        parts = [build_windows(explorer.rollout(), "gr", 1) for _ in range(3)]
+        x = torch.cat([p[0] for p in parts])
+        y = torch.cat([p[1] for p in parts])
+        episodes = torch.cat([p[2] + 16 * i for i, p in enumerate(parts)])
+        if mixture is None:
+            mixture = EnvModelMixture(x.shape[1], 1, generator=torch.Generator().manual_seed(seed))
+        found.append(mixture.infer(x, y, episodes).cluster)
+    assert mixture is not None and mixture.num_clusters == 3, found
+    assert adjusted_rand_score(truth, found) == 1.0, found
 
 
 def test_gr_windows_are_the_velocities_and_their_rewards():
