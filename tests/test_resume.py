@@ -25,6 +25,8 @@ RUN = ["schedule.num_periods=4", "train.iterations=12", "train.episodes=8", "pro
 #: Every method of the registry (their pre-trained policies are part of the checkpoint), and
 METHOD = {name: [f"method={name}"] for name in METHODS} | {
     "llirl": ["method=llirl"],
+    # the env's own explorer (waypoints), whose state lives within a batch
+    "llirl_puddle": ["env=navigation/puddle", "method=llirl"],
     # MuJoCo rows, random initial states, PPO with Adam and the refitted baseline
     "llirl_hopper": [
         "env=locomotion/hopper_vel",
