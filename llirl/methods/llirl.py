@@ -101,7 +101,8 @@ class LLIRL(LifelongMethod):
         zeta, likelihood, temperature, hard_counts, normalise: the settings every family shares
             (see :class:`~llirl.mixture.MixtureBase`).
         window: ``h``, consecutive steps per environment-model sample.
-        model: environment-model form (``g1``/``g2``/``g3``/``gr``); ``None`` takes the env config's.
+        model: environment-model form (``g1``/``g2``/``g3``/``gr``); ``None`` takes the env
+            config's.
         explore_episodes: exploration batches (of ``m`` episodes) per period; ``None`` takes the
             environment config's ``explore_episodes``.
         explore: the behaviour policy of the exploration: ``"uniform"`` (the paper), ``"env"``
