@@ -8,6 +8,7 @@ allowed range.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -17,6 +18,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from llirl.choices import CHOICES, EXPLORE_MODES, RANGES, SCHEDULE_KINDS, SCHEDULE_ORDERS
 from llirl.errors import ConfigError
+from llirl.schema import MIXTURE_SCHEMAS
 
 #: The paper's number of periods, used when neither ``schedule.num_periods`` nor a tasks file
 #: says otherwise.
@@ -265,15 +267,14 @@ CHOICE_GROUPS = ("env", "method", "method/mixture", "learner", "logger", "experi
 #: Folders of a group that are groups of their own, not options (``method/mixture/``).
 NESTED_GROUPS = {"method": ("mixture",)}
 #: The environment-model settings that were keys of ``method`` and are now the
-#: ``method/mixture`` group's: ``method.<old> -> (method.mixture.<new>, its family)``.
+#: ``method/mixture`` group's: ``method.<old> -> (method.mixture.<new>, its family)``, read from
+#: the families' schemas (the MLPs' ``hidden`` was ``model_hidden``).
 MOVED_KEYS = {
-    **{k: (k, "conjugate") for k in ("num_features", "lengthscale", "prior_precision",
-                                      "min_sigma", "noise_dof")},
-    **{k: (k, "mlp") for k in ("sigma", "model_lr", "model_optimizer", "model_batch_size",
-                                "model_epochs", "em_steps", "em_tol", "candidate_init",
-                                "candidate_fit_epochs", "holdout")},
-    "model_hidden": ("hidden", "mlp"),
-}  # fmt: skip
+    ("model_hidden" if f.name == "hidden" else f.name): (f.name, family)
+    for family, schema in MIXTURE_SCHEMAS.items()
+    for f in dataclasses.fields(schema)
+    if not f.name.startswith("_")
+}
 
 
 def group_options(conf_dir: str | Path, group: str) -> list[str]:

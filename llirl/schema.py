@@ -174,6 +174,10 @@ class MLPMixtureSchema:
     holdout: float = MISSING
 
 
+#: The schema of each environment-model family of the ``method/mixture`` group.
+MIXTURE_SCHEMAS: dict[str, type] = {"conjugate": ConjugateMixtureSchema, "mlp": MLPMixtureSchema}
+
+
 @dataclass
 class RobustSchema:
     """Types of ``conf/method/robust.yaml``, which holds every default (no value here)."""
@@ -300,8 +304,8 @@ def register_schemas() -> None:
     cs.store(group="env", name="dmc_schema", node=DMControlEnvSchema)
     cs.store(group="method", name="ca_schema", node=CASchema)
     cs.store(group="method", name="llirl_schema", node=LLIRLSchema)
-    cs.store(group="method/mixture", name="conjugate_schema", node=ConjugateMixtureSchema)
-    cs.store(group="method/mixture", name="mlp_schema", node=MLPMixtureSchema)
+    for family, schema in MIXTURE_SCHEMAS.items():
+        cs.store(group="method/mixture", name=f"{family}_schema", node=schema)
     cs.store(group="method", name="robust_schema", node=RobustSchema)
     cs.store(group="method", name="adaptive_schema", node=AdaptiveSchema)
     cs.store(group="method", name="maml_schema", node=MAMLSchema)

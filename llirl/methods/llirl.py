@@ -21,6 +21,7 @@ from torchrl.envs import EnvBase, TransformedEnv
 from torchrl.trainers import TrainerHookBase
 
 from llirl.choices import (
+    EXPLORE_MODES,
     ExploreMode,
     LikelihoodMode,
     MixtureKind,
@@ -313,7 +314,8 @@ def env_explorer(env: Any, generator: torch.Generator, key: str) -> Any:
         raise ConfigError(
             key,
             f"'env' needs an environment with an exploration_policy(generator) method; "
-            f"{type(env).__name__} has none (use uniform, policy, mixed or frozen)",
+            f"{type(env).__name__} has none (use one of "
+            f"{', '.join(m for m in EXPLORE_MODES if m != 'env')})",
         )
     return factory(generator)
 

@@ -112,8 +112,7 @@ class ExplorationPolicy(TensorDictModuleBase):
     @torch.no_grad()
     def sample(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         if self.mode == "env":
-            action, log_prob = self.own.sample(observation)
-            return action, log_prob
+            return self.own.sample(observation)
         if self.mode == "uniform" or self.awaits_freeze:
             return self.uniform.sample(observation)
         actor = self.actor if self.snapshot is None else self.snapshot

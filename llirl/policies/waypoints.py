@@ -83,13 +83,9 @@ class WaypointExplorer(UniformPolicy):
         self.waypoint: torch.Tensor | None = None
         self.held: torch.Tensor | None = None
 
-    @property
-    def dims(self) -> int:
-        return int(self.region[0].numel())
-
     def _draw(self, rows: int, device: torch.device) -> torch.Tensor:
         low, high = (r.to(device) for r in self.region)
-        u = torch.rand(rows, self.dims, generator=self.generator, device=device)
+        u = torch.rand(rows, self.act_dim, generator=self.generator, device=device)
         return low + (high - low) * u
 
     def begin_rollout(self, rows: int, device: torch.device | str = "cpu") -> None:
@@ -99,7 +95,7 @@ class WaypointExplorer(UniformPolicy):
 
     @torch.no_grad()
     def sample(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        position = observation[..., : self.dims]
+        position = observation[..., : self.act_dim]  # the action moves the position
         rows = position.shape[0]
         if self.waypoint is None or self.held is None or self.waypoint.shape[0] != rows:
             self.begin_rollout(rows, position.device)
