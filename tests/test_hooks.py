@@ -12,6 +12,7 @@ from torchrl.trainers import Trainer
 from llirl.collectors import EpisodeCollector
 from llirl.envs import NavigationEnv
 from llirl.methods import ClusterInferenceHook, PolicyLibrary
+from llirl.methods.start_rule import StartRule
 from llirl.mixture import EnvModelMixture
 from llirl.objectives import ReinforceLoss
 from llirl.periods import IterationRecorder, LifelongState, PeriodClock
@@ -83,6 +84,29 @@ def inference_hook(library: PolicyLibrary, **kwargs) -> ClusterInferenceHook:
     explorer = EpisodeCollector(env, UniformPolicy(-0.1, 0.1, 2))
     settings = {"model": "g1", "window": 1, **kwargs}
     return ClusterInferenceHook(EnvModelMixture(4, 1), library, actor, explorer, **settings)
+
+
+def test_a_hand_built_hook_starts_as_method_llirl_does():
+    """Built with only what it needs, the hook compares the start candidates on the explorer's
+    env and grafts the actor's trunk and ``log_std``, as ``method=llirl`` (``start: compare``,
+    ``graft: [trunk, log_std]``); the paper's rule is ``comparison=None, graft=()``, and an
+    explorer without a batched env (a callable) has nothing to compare on."""
+    from llirl.methods.llirl import _entries
+    from llirl.methods.llirl_hooks import PolicyComparison
+
+    hook = inference_hook(PolicyLibrary())
+    assert isinstance(hook.comparison, PolicyComparison)
+    assert hook.comparison.collector.env is hook.explorer.env
+    assert hook.comparison.collector.max_steps == 5
+    assert list(hook.graft) == _entries("graft", ["trunk", "log_std"], hook.actor)
+    assert hook.start_rule == StartRule()
+    paper = inference_hook(PolicyLibrary(), comparison=None, graft=())
+    assert paper.comparison is None and paper.graft == ()
+    bare = ClusterInferenceHook(EnvModelMixture(4, 1), PolicyLibrary(), hook.actor,
+                                lambda: hook.explorer.rollout(), model="g1")  # fmt: skip
+    assert bare.comparison is None
+    with pytest.raises(ValueError, match="comparison must be a PolicyComparison, None or 'auto'"):
+        inference_hook(PolicyLibrary(), comparison="compare")
 
 
 def test_a_model_name_typo_is_refused_at_construction():

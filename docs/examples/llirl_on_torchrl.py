@@ -40,7 +40,8 @@ PeriodClock(state, schedule).register(trainer)
 IterationRecorder(state).register(trainer)
 
 # The environment model g1 reads one step (s, a) = 4 numbers and predicts its reward. The
-# mixture's defaults (normalised data, evidence in episodes, zeta = 1e-9) need no tuning here.
+# mixture's defaults (normalised data, evidence in effective samples, zeta = 1e-9) need no
+# tuning here.
 mixture = EnvModelMixture(4, 1)
 library = PolicyLibrary()
 explorer = EpisodeCollector(env, UniformPolicy(-0.1, 0.1, 2))

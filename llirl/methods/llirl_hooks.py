@@ -21,6 +21,7 @@ from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
 from torch import nn
 from torchrl.collectors import BaseCollector
+from torchrl.envs import EnvBase
 from torchrl.trainers import Trainer, TrainerHookBase
 
 from llirl.choices import NewPolicyInit, check_settings
@@ -73,13 +74,20 @@ class PolicyComparison:
         generator: the generator of the candidates' action noise; a stream of its own, so that
             comparing policies does not move the exploration's (and with uniform exploration the
             clusters stay independent of the learner).
+        max_steps: the episode length cap; needed for an env other than the project's (see
+            :class:`~llirl.collectors.EpisodeCollector`).
     """
 
     def __init__(
-        self, env: Any, actor: nn.Module, *, generator: torch.Generator | None = None
+        self,
+        env: Any,
+        actor: nn.Module,
+        *,
+        generator: torch.Generator | None = None,
+        max_steps: int | None = None,
     ) -> None:
         self.scratch = copy.deepcopy(actor)
-        self.collector = EpisodeCollector(env, self.scratch)
+        self.collector = EpisodeCollector(env, self.scratch, max_steps=max_steps)
         self.generator = generator
 
     def mean_return(self, policy: dict[str, torch.Tensor]) -> tuple[float, float, int]:
@@ -100,6 +108,38 @@ class PolicyComparison:
         self.collector.load_state_dict(state["collector"])
         if self.generator is not None and state.get("generator") is not None:
             self.generator.set_state(state["generator"])
+
+
+#: The hook's ``comparison`` and ``graft`` default: what ``method=llirl`` uses, where it applies.
+AUTO = "auto"
+
+
+def default_comparison(
+    explorer: Any, actor: nn.Module, generator: torch.Generator | None
+) -> PolicyComparison | None:
+    """``method=llirl``'s start comparison for a hand-built hook: one batch per candidate on the
+    explorer's env (an :class:`~llirl.collectors.EpisodeCollector`'s, or a torchrl collector's,
+    with the collector's episode length). ``None`` (every period starts from the cluster's
+    policy) when the explorer shows no env, or an unbatched one: a batch of one episode has no
+    standard error to judge "clearly better" by."""
+    env = getattr(explorer, "env", None)
+    if not isinstance(env, EnvBase) or env.batch_size.numel() < 2 or len(env.batch_size) > 1:
+        return None
+    if isinstance(explorer, EpisodeCollector):
+        return PolicyComparison(env, actor, generator=generator, max_steps=explorer.max_steps)
+    frames = int(getattr(explorer, "requested_frames_per_batch", 0) or 0)
+    steps = frames // env.batch_size.numel()
+    return PolicyComparison(env, actor, generator=generator, max_steps=steps) if steps else None
+
+
+def default_graft(actor: nn.Module) -> tuple[str, ...]:
+    """``method=llirl``'s graft, ``[trunk, log_std]``, for an actor that names its trunk
+    (``trunk()``, as :class:`~llirl.policies.GaussianMLPActor`) and has a ``log_std``; none
+    for any other actor."""
+    trunk = getattr(actor, "trunk", None)
+    if not callable(trunk) or "log_std" not in actor.state_dict():
+        return ()
+    return (*trunk(), "log_std")
 
 
 class ClusterInferenceHook(TrainerHookBase):
@@ -132,11 +172,14 @@ class ClusterInferenceHook(TrainerHookBase):
             a new cluster, clearly higher; see ``start_rule``); the cluster still receives
             the trained policy at the period's end. A library should not cost more than it
             gives: the policy CA would continue with stays a candidate. Its episodes count in
-            ``env_steps``. ``None``: always the cluster's policy (the paper).
+            ``env_steps``. ``None``: always the cluster's policy (the paper). Defaults to
+            ``"auto"``, as ``method=llirl``: a :class:`PolicyComparison` on the explorer's env
+            (see :func:`default_comparison`; none where the explorer has no batched env).
         graft: ``state_dict`` entries (names or module prefixes) of a third candidate of the
             comparison: the cluster's policy with these entries from the policy trained last
             (with ``["mean_net.0", "mean_net.2", "log_std"]``, the cluster's output layer on the
-            trunk trained last). Defaults to none.
+            trunk trained last). ``()``: two candidates. Defaults to ``"auto"``, as
+            ``method=llirl``: the actor's trunk and ``log_std`` (see :func:`default_graft`).
         start_rule: how the comparison's scores choose the start. Defaults to
             :class:`~llirl.methods.start_rule.StartRule` with a margin of one combined standard
             error.
@@ -162,8 +205,8 @@ class ClusterInferenceHook(TrainerHookBase):
         explore_batches: int = 1,
         new_policy_init: NewPolicyInit = "from_best",
         action_bounds: tuple[float, float] | None = None,
-        comparison: PolicyComparison | None = None,
-        graft: Sequence[str] = (),
+        comparison: PolicyComparison | str | None = AUTO,
+        graft: Sequence[str] | str = AUTO,
         start_rule: StartRule | None = None,
         optimizer: torch.optim.Optimizer | None = None,
         state: LifelongState | None = None,
@@ -192,8 +235,17 @@ class ClusterInferenceHook(TrainerHookBase):
         self.model, self.window, self.explore_batches = model, int(window), int(explore_batches)
         self.new_policy_init = new_policy_init
         self.action_bounds = action_bounds
-        self.comparison = comparison
-        self.graft = tuple(graft)
+        if isinstance(comparison, str) and comparison != AUTO:
+            raise ValueError(f"comparison must be a PolicyComparison, None or {AUTO!r}, got "
+                             f"{comparison!r}")  # fmt: skip
+        if isinstance(graft, str) and graft != AUTO:
+            raise ValueError(f"graft must be a list of actor entries or {AUTO!r}, got {graft!r}")
+        self.comparison: PolicyComparison | None = (
+            default_comparison(explorer, actor, generator)
+            if isinstance(comparison, str)
+            else comparison
+        )
+        self.graft = default_graft(actor) if isinstance(graft, str) else tuple(graft)
         self.start_rule = StartRule() if start_rule is None else start_rule
         self.optimizer, self.state, self.generator = optimizer, state, generator
         self.on_result = on_result
