@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 
 import numpy as np
 import pytest
@@ -322,8 +323,8 @@ def test_shared_names_that_match_nothing_are_refused_by_setting(tmp_path):
 
 def test_the_graft_is_a_third_start_candidate(tmp_path):
     """With the default ``graft``, each comparison runs a third batch (the cluster's output
-    layer on the trunk trained last); the cluster's own policy, which would set the trunk back,
-    has to beat both policies that carry the last trunk on."""
+    layer on the trunk trained last); a start other than the last policy had the higher mean
+    return (the rule asks for more: a lead beyond one paired standard error)."""
     sites = torch.tensor([[0.4, 0.4], [-0.4, -0.4]])
     tasks, _ = _recurring(sites, 4, seed=0)
     path = tmp_path / "tasks.npy"
@@ -335,53 +336,76 @@ def test_the_graft_is_a_third_start_candidate(tmp_path):
     for rec in compared:
         own, last, graft = rec["start_returns"]
         if rec["start"] == "cluster":
-            assert own > max(last, graft)
-        elif rec["start"] == "graft" and not rec["expanded"]:
+            assert own > last
+        elif rec["start"] == "graft":
             assert graft > last
 
 
-def test_the_start_rule_with_a_graft():
+def _paired(*rows: list[float]) -> torch.Tensor:
+    return torch.tensor(rows, dtype=torch.float64)
+
+
+def test_the_paired_lead_by_hand():
+    """Differences 1, 3, 2, 2: mean 2, sample std sqrt(2/3), standard error sqrt(2/3) / 2."""
+    from llirl.methods.start_rule import paired_lead
+
+    lead, se = paired_lead(_paired(-10, -8, -9, -9), _paired(-11, -11, -11, -11))
+    assert lead == pytest.approx(2.0) and se == pytest.approx(math.sqrt(2 / 3) / 2)
+    assert paired_lead(_paired(-1), _paired(-2)) == (1.0, 0.0)  # one episode: no error
+    with pytest.raises(ValueError, match="paired returns need two"):
+        paired_lead(_paired(-1, -2), _paired(-1))
+
+
+def test_the_start_rule_and_its_one_tie_rule():
+    """Hand values on four paired episodes. ``last`` = -12 everywhere; a candidate of
+    differences (1, 3, 2, 2) leads by 2 with a standard error of 0.408 (clearly better), one of
+    (3, -2, 3, -2) by 0.5 with 1.44 (not); every tie keeps the running (last) policy."""
     from llirl.methods.start_rule import StartRule
 
     rule = StartRule()
-
-    def scores(own, last, graft, se=1.0):
-        return {"cluster": (own, se), "last": (last, se), "graft": (graft, se)}
-
-    # revisits: the better of last and graft, unless the own policy beats it by sqrt(2) s.e.
-    assert rule.choose(scores(-9.0, -12.0, -11.0), expanded=False) == "cluster"
-    assert rule.choose(scores(-9.0, -12.0, -11.0, se=2.0), expanded=False) == "graft"
-    assert rule.choose(scores(-20.0, -12.0, -13.0), expanded=False) == "last"
-    # new clusters: the graft too must beat the last policy by one combined s.e.
-    assert rule.choose(scores(-20.0, -12.0, -11.0), expanded=True) == "last"
-    assert rule.choose(scores(-20.0, -12.0, -10.0), expanded=True) == "graft"
-    # the cluster equal to the running policy is not scored: the better of last and graft
-    assert rule.choose({"last": (-12.0, 1.0), "graft": (-11.9, 1.0)}, expanded=False) == "graft"
-
-
-def test_the_start_rule_without_a_graft_and_its_one_tie_rule():
-    """Hand values: se 1 each, so "clearly" is a lead above sqrt(2) = 1.414; every tie keeps
-    the running (last) policy."""
-    from llirl.methods.start_rule import StartRule
-
-    rule = StartRule()
-
-    def scores(own, last, se=1.0):
-        return {"cluster": (own, se), "last": (last, se)}
-
-    assert rule.choose(scores(-11.9, -12.0), expanded=False) == "cluster"  # the better
-    assert rule.choose(scores(-12.0, -12.0), expanded=False) == "last"  # a tie
-    assert rule.choose(scores(-10.7, -12.0), expanded=True) == "last"  # 1.3 < 1.414
-    assert rule.choose(scores(-10.5, -12.0), expanded=True) == "cluster"  # 1.5 > 1.414
-    assert rule.choose(scores(-10.5, -12.0), expanded=True) == "cluster"
-    assert rule.choose({"last": (-12.0, 1.0)}, expanded=True) == "last"
-    wide = StartRule(margin=2.0)  # a lead above 2.83
-    assert wide.choose(scores(-10.5, -12.0), expanded=True) == "last"
-    assert wide.choose(scores(-9.0, -12.0), expanded=True) == "cluster"
-    with pytest.raises(ValueError, match="scores must hold 'last'"):
-        rule.choose({"cluster": (-1.0, 0.0)}, expanded=False)
+    last = _paired(-12, -12, -12, -12)
+    clear, noisy = last + _paired(1, 3, 2, 2), last + _paired(3, -2, 3, -2)
+    assert rule.choose({"last": last, "cluster": clear}) == "cluster"
+    assert rule.choose({"last": last, "cluster": noisy}) == "last"  # 0.5 < 1.44
+    assert rule.choose({"last": last, "cluster": last.clone()}) == "last"  # a tie
+    assert rule.choose({"last": last}) == "last"
+    # the graft is judged against the last policy, the cluster's own against what is kept
+    assert rule.choose({"last": last, "graft": clear, "cluster": noisy}) == "graft"
+    assert rule.choose({"last": last, "graft": noisy, "cluster": clear}) == "cluster"
+    nudge = clear + _paired(1, -1, 1, -0.8)  # 0.05 ahead of the graft, 0.52 standard error
+    assert rule.choose({"last": last, "graft": clear, "cluster": nudge}) == "graft"
+    assert rule.choose({"last": last, "graft": clear, "cluster": clear + 1}) == "cluster"
+    # no margin: any strictly higher mean; a wider one: 2 / 0.408 = 4.9 standard errors
+    assert StartRule(margin=0.0).choose({"last": last, "cluster": noisy}) == "cluster"
+    assert StartRule(margin=5.0).choose({"last": last, "cluster": clear}) == "last"
+    assert StartRule(margin=4.8).choose({"last": last, "cluster": clear}) == "cluster"
+    with pytest.raises(ValueError, match="returns must hold 'last'"):
+        rule.choose({"cluster": clear})
     with pytest.raises(ValueError, match="margin must be finite and >= 0"):
         StartRule(margin=-1.0)
+
+
+def test_the_candidates_run_on_common_random_numbers():
+    """The same weights twice give the same returns episode by episode (the same noise and
+    initial states), on navigation and on a MuJoCo env whose initial states are random; the
+    next comparison draws new numbers, and the global stream is left where it was."""
+    from llirl.envs import LocomotionEnv
+    from llirl.methods.llirl_hooks import PolicyComparison
+
+    hopper = LocomotionEnv("hopper", batch_size=4, horizon=8,
+                           generator=torch.Generator().manual_seed(3))  # fmt: skip
+    for env in (NavigationEnv("goal", batch_size=4, horizon=8), hopper):
+        actor = GaussianMLPActor(env.obs_dim, env.act_dim, hidden=(8,))
+        other = GaussianMLPActor(env.obs_dim, env.act_dim, hidden=(8,)).state_dict()
+        comparison = PolicyComparison(env, actor, generator=torch.Generator().manual_seed(4))
+        before = torch.get_rng_state()
+        first, _ = comparison.returns(
+            {"a": actor.state_dict(), "b": actor.state_dict(), "c": other}
+        )
+        assert torch.equal(first["a"], first["b"]) and not torch.equal(first["a"], first["c"])
+        again, steps = comparison.returns({"a": actor.state_dict()})
+        assert not torch.equal(again["a"], first["a"]) and steps > 0
+        assert torch.equal(torch.get_rng_state(), before)
 
 
 def test_a_frozen_explorer_keeps_the_first_periods_policy_and_counts_its_steps(tmp_path):

@@ -11,9 +11,8 @@ policy back into the library. Both listen to the trainer's
 from __future__ import annotations
 
 import copy
-import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import torch
@@ -21,12 +20,13 @@ from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
 from torch import nn
 from torchrl.collectors import BaseCollector
-from torchrl.envs import EnvBase
+from torchrl.envs import EnvBase, TransformedEnv
 from torchrl.trainers import Trainer, TrainerHookBase
 
 from llirl.choices import NewPolicyInit, check_settings
 from llirl.collectors.episodes import EpisodeCollector, episode_returns
 from llirl.collectors.layout import MASK_KEY, as_episodes, require_keys
+from llirl.envs.batched import BatchedTaskEnv
 from llirl.errors import NumericalError
 from llirl.methods.library import OptimizerShare, PolicyLibrary
 from llirl.methods.start_rule import START_CANDIDATES, StartRule
@@ -63,17 +63,25 @@ def exploration_windows(
 
 
 class PolicyComparison:
-    """Measures how well a policy starts on the new environment: the mean return of one batch
-    of ``m`` episodes, run on a scratch copy of the actor, its noise from its own generator.
+    """Measures how well policies start on the new environment: the episode returns of one
+    batch of ``m`` episodes each, run on a scratch copy of the actor, every candidate's batch
+    with the same random numbers.
+
+    Common random numbers: the candidates' action noise is drawn from one seed (a fresh one per
+    comparison, from ``generator``) and the env's initial states from one state of its
+    generator, so that two candidates' returns, episode by episode, differ by what the policies
+    do rather than by the luck of a batch (see :mod:`~llirl.methods.start_rule`). An actor
+    without a ``generator`` of its own draws from the global stream, which is seeded the same
+    way for each candidate and put back afterwards.
 
     Args:
         env: the (batched) environment of the period.
         actor: the live actor; a copy of it runs the candidates, the actor itself is not touched.
 
     Keyword Args:
-        generator: the generator of the candidates' action noise; a stream of its own, so that
+        generator: the generator of the comparisons' seeds; a stream of its own, so that
             comparing policies does not move the exploration's (and with uniform exploration the
-            clusters stay independent of the learner).
+            clusters stay independent of the learner). ``None``: the global stream.
         max_steps: the episode length cap; needed for an env other than the project's (see
             :class:`~llirl.collectors.EpisodeCollector`).
     """
@@ -90,15 +98,33 @@ class PolicyComparison:
         self.collector = EpisodeCollector(env, self.scratch, max_steps=max_steps)
         self.generator = generator
 
-    def mean_return(self, policy: dict[str, torch.Tensor]) -> tuple[float, float, int]:
-        """``(mean undiscounted return, its standard error, env steps)`` of one batch with
-        these weights."""
-        self.scratch.load_state_dict(policy)
-        with sampling_from(self.scratch, self.generator):
-            batch = self.collector.rollout()
-        returns = episode_returns(batch).double()
-        se = float(returns.std() / math.sqrt(returns.numel())) if returns.numel() > 1 else 0.0
-        return float(returns.mean()), se, int(batch.get(MASK_KEY).sum())
+    def _env_generator(self) -> torch.Generator | None:
+        env = self.collector.env
+        base = env.base_env if isinstance(env, TransformedEnv) else env
+        return getattr(base, "generator", None) if isinstance(base, BatchedTaskEnv) else None
+
+    def returns(
+        self, policies: Mapping[str, dict[str, torch.Tensor]]
+    ) -> tuple[dict[str, torch.Tensor], int]:
+        """``({name: episode returns [m]}, env steps of all batches)``: one batch with each
+        policy's weights, in the mapping's order, all on the same random numbers."""
+        seed = int(torch.randint(2**62, (1,), generator=self.generator))
+        env_generator = self._env_generator()
+        env_state = None if env_generator is None else env_generator.get_state()
+        device = self.collector.env.device or "cpu"
+        out: dict[str, torch.Tensor] = {}
+        steps = 0
+        for name, policy in policies.items():
+            if env_generator is not None and env_state is not None:
+                env_generator.set_state(env_state)
+            self.scratch.load_state_dict(policy)
+            noise = torch.Generator(device=device).manual_seed(seed)
+            with sampling_from(self.scratch, noise), torch.random.fork_rng(devices=[]):
+                torch.manual_seed(seed)  # what draws from the global stream draws the same
+                batch = self.collector.rollout()
+            out[name] = episode_returns(batch).double()
+            steps += int(batch.get(MASK_KEY).sum())
+        return out, steps
 
     def state_dict(self) -> dict[str, Any]:
         generator = None if self.generator is None else self.generator.get_state()
@@ -142,6 +168,25 @@ def default_graft(actor: nn.Module) -> tuple[str, ...]:
     return (*trunk(), "log_std")
 
 
+def start_settings(
+    comparison: PolicyComparison | str | None,
+    graft: Sequence[str] | str,
+    explorer: Any,
+    actor: nn.Module,
+    generator: torch.Generator | None,
+) -> tuple[PolicyComparison | None, tuple[str, ...]]:
+    """The hook's ``(comparison, graft)``, each ``"auto"`` replaced by ``method=llirl``'s."""
+    if isinstance(comparison, str) and comparison != AUTO:
+        raise ValueError(
+            f"comparison must be a PolicyComparison, None or {AUTO!r}, got {comparison!r}"
+        )
+    if isinstance(graft, str) and graft != AUTO:
+        raise ValueError(f"graft must be a list of actor entries or {AUTO!r}, got {graft!r}")
+    if isinstance(comparison, str):
+        comparison = default_comparison(explorer, actor, generator)
+    return comparison, default_graft(actor) if isinstance(graft, str) else tuple(graft)
+
+
 class ClusterInferenceHook(TrainerHookBase):
     """Period start: explore, infer the cluster, start from that cluster's policy.
 
@@ -168,8 +213,9 @@ class ClusterInferenceHook(TrainerHookBase):
             posterior (``"from_best"``), of the policy trained last (``"from_last"``), or fresh
             weights (``"random"``). Defaults to ``"from_best"``.
         comparison: with it, when the chosen cluster's policy is not the one trained last, one
-            batch of each is run and the period starts from the one with the higher return (for
-            a new cluster, clearly higher; see ``start_rule``); the cluster still receives
+            batch of each is run, on common random numbers, and the period starts from the
+            cluster's policy only when its return is clearly higher (see ``start_rule``), else
+            goes on with the last one; the cluster still receives
             the trained policy at the period's end. A library should not cost more than it
             gives: the policy CA would continue with stays a candidate. Its episodes count in
             ``env_steps``. ``None``: always the cluster's policy (the paper). Defaults to
@@ -180,9 +226,9 @@ class ClusterInferenceHook(TrainerHookBase):
             (with ``["mean_net.0", "mean_net.2", "log_std"]``, the cluster's output layer on the
             trunk trained last). ``()``: two candidates. Defaults to ``"auto"``, as
             ``method=llirl``: the actor's trunk and ``log_std`` (see :func:`default_graft`).
-        start_rule: how the comparison's scores choose the start. Defaults to
-            :class:`~llirl.methods.start_rule.StartRule` with a margin of one combined standard
-            error.
+        start_rule: how the candidates' paired returns choose the start. Defaults to
+            :class:`~llirl.methods.start_rule.StartRule` with a margin of one standard error of
+            the paired difference.
         action_bounds: ``(low, high)`` the environment clips actions to; the models see the
             clipped actions (see :func:`~llirl.mixture.build_windows`).
         optimizer: the learner's optimiser, whose state follows the policies (see
@@ -235,17 +281,7 @@ class ClusterInferenceHook(TrainerHookBase):
         self.model, self.window, self.explore_batches = model, int(window), int(explore_batches)
         self.new_policy_init = new_policy_init
         self.action_bounds = action_bounds
-        if isinstance(comparison, str) and comparison != AUTO:
-            raise ValueError(f"comparison must be a PolicyComparison, None or {AUTO!r}, got "
-                             f"{comparison!r}")  # fmt: skip
-        if isinstance(graft, str) and graft != AUTO:
-            raise ValueError(f"graft must be a list of actor entries or {AUTO!r}, got {graft!r}")
-        self.comparison: PolicyComparison | None = (
-            default_comparison(explorer, actor, generator)
-            if isinstance(comparison, str)
-            else comparison
-        )
-        self.graft = default_graft(actor) if isinstance(graft, str) else tuple(graft)
+        self.comparison, self.graft = start_settings(comparison, graft, explorer, actor, generator)
         self.start_rule = StartRule() if start_rule is None else start_rule
         self.optimizer, self.state, self.generator = optimizer, state, generator
         self.on_result = on_result
@@ -300,13 +336,11 @@ class ClusterInferenceHook(TrainerHookBase):
         reset(self.generator)
         return fresh.state_dict(), None
 
-    def _choose_start(
-        self, cluster: int, last: int | None, expanded: bool
-    ) -> tuple[str, list[float] | None, int]:
-        """``("cluster" | "last" | "graft", [return of the cluster's, of the last policy (, of
-        the graft)], env steps)``: one batch with each candidate, the choice by
-        :class:`~llirl.methods.start_rule.StartRule` (the graft: the cluster's policy with the
-        ``graft`` entries from the last policy)."""
+    def _choose_start(self, cluster: int, last: int | None) -> tuple[str, list[float] | None, int]:
+        """``("cluster" | "last" | "graft", [mean return of the cluster's, of the last policy (,
+        of the graft)], env steps)``: one batch with each candidate, on common random numbers,
+        the choice by :class:`~llirl.methods.start_rule.StartRule` (the graft: the cluster's
+        policy with the ``graft`` entries from the last policy)."""
         if self.comparison is None or last is None:
             return "cluster", None, 0
         live = self.actor.state_dict()
@@ -320,18 +354,18 @@ class ClusterInferenceHook(TrainerHookBase):
         }
         if not candidates:
             return "cluster", None, 0
-        scores: dict[str, tuple[float, float]] = {}
-        steps = 0
-        for name in START_CANDIDATES:  # this order: the comparison's draws
-            policy = live if name == "last" else candidates.get(name)
-            if policy is not None:
-                mean, se, more = self.comparison.mean_return(policy)
-                scores[name], steps = (mean, se), steps + more
+        policies = {"last": live, **candidates}
+        returns, steps = self.comparison.returns(
+            {name: policies[name] for name in START_CANDIDATES if name in policies}
+        )
         # a candidate equal to the live policy was not run: its return is the last policy's
-        returns = [scores.get("cluster", scores["last"])[0], scores["last"][0]]
-        if "graft" in scores:
-            returns.append(scores["graft"][0])
-        return self.start_rule.choose(scores, expanded=expanded), returns, steps
+        means = [
+            float(returns.get("cluster", returns["last"]).mean()),
+            float(returns["last"].mean()),
+        ]
+        if "graft" in returns:
+            means.append(float(returns["graft"].mean()))
+        return self.start_rule.choose(returns), means, steps
 
     def on_period_start(self, period: int) -> None:
         start = time.perf_counter()
@@ -343,9 +377,7 @@ class ClusterInferenceHook(TrainerHookBase):
         last = self.library.active  # the cluster whose policy the actor holds, if any
         while len(self.library) < self.mixture.num_clusters:
             self.library.add(*self._new_policy(result))
-        begin, start_returns, compare_steps = self._choose_start(
-            result.cluster, last, result.expanded
-        )
+        begin, start_returns, compare_steps = self._choose_start(result.cluster, last)
         steps += compare_steps
         if begin == "cluster":
             self.library.load(result.cluster, self.actor, self.optimizer)
