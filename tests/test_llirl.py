@@ -333,6 +333,7 @@ def test_the_graft_is_a_third_start_candidate(tmp_path):
                "schedule.num_periods=4", "seed=1")  # fmt: skip
     compared = [rec for rec in r.method.records if rec["start_returns"] is not None]
     assert compared and all(len(rec["start_returns"]) == 3 for rec in compared)
+    assert r.method.inference.starts == [rec["start"] for rec in r.method.records]
     for rec in compared:
         own, last, graft = rec["start_returns"]
         if rec["start"] == "cluster":

@@ -10,7 +10,9 @@ The script checks what it claims and fails loudly otherwise:
 
 - the clusters are the gravities: the assignments equal the true sequence up to the clusters'
   names;
-- every revisit starts from the weights its cluster last wrote back;
+- every revisit starts from the weights its cluster last wrote back (on a batched env, where
+  the hook also runs the last policy on the same random numbers, from the last policy when that
+  is clearly better: ``inference.starts`` says which);
 - the critic, which the library does not swap, keeps its optimiser state: its Adam step count
   only ever goes up (the actor's share of the state follows the clusters).
 
@@ -104,22 +106,25 @@ def main(kind: str = "gym") -> None:
 
     written: dict[int, dict[str, torch.Tensor]] = {}
     critic_steps: list[float] = []
-    revisits: list[int] = []
+    revisits: list[tuple[int, str]] = []
+    last_written: list[dict[str, torch.Tensor]] = []
 
     class Checks:
         """Listens after the hooks: the start of a revisit, the write-back at each end."""
 
         def on_period_start(self, period: int) -> None:
-            cluster = inference.assignments[-1]
+            cluster, start = inference.assignments[-1], inference.starts[-1]
             if cluster in written:
                 live = actor.state_dict()
-                assert all(torch.equal(live[k], v) for k, v in written[cluster].items()), (
-                    f"period {period + 1} did not start from cluster {cluster + 1}'s weights"
+                expected = written[cluster] if start == "cluster" else last_written[0]
+                assert all(torch.equal(live[k], v) for k, v in expected.items()), (
+                    f"period {period + 1} did not start from the {start} policy's weights"
                 )
-                revisits.append(period + 1)
+                revisits.append((period + 1, start))
 
         def on_period_end(self, period: int) -> None:
             written[library.active] = {k: v.clone() for k, v in actor.state_dict().items()}
+            last_written[:] = [written[library.active]]
 
     PeriodClock.of(trainer).add_listener(Checks())
     first_critic = next(critic.parameters())
@@ -136,8 +141,8 @@ def main(kind: str = "gym") -> None:
     print("cluster per period: ", [c + 1 for c in found])
     print("mean return per period:", state.returns.mean(axis=1).round(1).tolist())
     assert [names[c] for c in found] == [truth_names[t] for t in TRUTH], found
-    assert revisits == [4, 5, 6, 7], revisits
-    print("revisits that started from their cluster's written-back weights:", revisits)
+    assert [p for p, _ in revisits] == [4, 5, 6, 7], revisits
+    print("revisits and the weights each started from:", revisits)
     assert critic_steps == sorted(critic_steps) and len(set(critic_steps)) == len(critic_steps)
     print(f"critic's Adam steps: 1 .. {critic_steps[-1]:.0f}, never rewound")
 

@@ -289,6 +289,8 @@ class ClusterInferenceHook(TrainerHookBase):
         #: the cluster of each period so far, 0-based as ``InferenceResult.cluster`` and
         #: ``library.active``; the run files (``clusters.jsonl``, ``summary.json``) count from 1
         self.assignments: list[int] = []
+        #: the start of each period so far: ``"cluster"``, ``"last"`` or ``"graft"``
+        self.starts: list[str] = []
         #: the env steps of a frozen explorer's extra exploration when it took its snapshot
         self.snapshot_steps = 0
 
@@ -386,6 +388,7 @@ class ClusterInferenceHook(TrainerHookBase):
         else:  # continue the live policy and its optimiser state; the cluster gets it back
             self.library.active = result.cluster
         self.assignments.append(result.cluster)
+        self.starts.append(begin)
         if self.state is not None:
             self.state.env_steps += steps
         record = {
@@ -428,6 +431,7 @@ class ClusterInferenceHook(TrainerHookBase):
         snapshot = getattr(self.behaviour, "snapshot_state", None)
         return {
             "assignments": list(self.assignments),
+            "starts": list(self.starts),
             "generator": None if self.generator is None else self.generator.get_state(),
             "explorer": self._explorer_state(),
             "comparison": None if self.comparison is None else self.comparison.state_dict(),
@@ -437,6 +441,7 @@ class ClusterInferenceHook(TrainerHookBase):
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         self.assignments = list(state_dict["assignments"])
+        self.starts = list(state_dict.get("starts", []))
         if self.generator is not None and state_dict.get("generator") is not None:
             self.generator.set_state(state_dict["generator"])
         if state_dict.get("explorer") is not None and hasattr(self.explorer, "load_state_dict"):
