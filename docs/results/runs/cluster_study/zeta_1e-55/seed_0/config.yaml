@@ -5,37 +5,28 @@ env:
   horizon: 100
   model: g1
   explore_episodes: 1
+  explore: null
+  noise_dof: null
 method:
   _target_: llirl.methods.LLIRL
   name: llirl
+  mixture:
+    _target_: llirl.mixture.EnvModelMixture
+    _partial_: true
+    num_features: 256
+    lengthscale: null
+    prior_precision: null
+    min_sigma: 0.05
+    noise_dof: null
   zeta: 1.0e-55
-  mixture: conjugate
-  num_features: 256
-  lengthscale: null
-  prior_precision: null
-  window: 1
-  sigma: 0.25
-  min_sigma: 0.05
-  noise_dof: 4.0
   normalise: true
   likelihood: ess
   temperature: 1.0
   hard_counts: false
+  window: 1
   model: null
-  model_hidden:
-  - 200
-  - 200
-  model_lr: 0.001
-  model_optimizer: adam
-  model_batch_size: 32
-  model_epochs: 1
-  em_steps: 5
-  em_tol: 0.001
-  candidate_init: random
-  candidate_fit_epochs: 1
-  holdout: 0.5
   explore_episodes: null
-  explore: uniform
+  explore: null
   new_policy_init: from_best
   start: compare
   keep_optimizer_state: true
