@@ -16,6 +16,7 @@ from torchrl.trainers import DefaultOptimizationStepper, Trainer
 from llirl.collectors import EpisodeCollector
 from llirl.envs import NavigationEnv
 from llirl.methods import ClusterInferenceHook, PolicyLibrary, PolicyWriteBackHook
+from llirl.methods.start_rule import START_CANDIDATES
 from llirl.mixture import EnvModelMixture, MLPEnvMixture, build_windows
 from llirl.objectives import ReinforceLoss
 from llirl.periods import IterationRecorder, LifelongState, PeriodClock
@@ -407,6 +408,70 @@ def test_the_candidates_run_on_common_random_numbers():
         again, steps = comparison.returns({"a": actor.state_dict()})
         assert not torch.equal(again["a"], first["a"]) and steps > 0
         assert torch.equal(torch.get_rng_state(), before)
+
+
+@pytest.mark.parametrize("name", ["goal", "puddle", "hopper"])
+def test_candidates_side_by_side_return_what_one_batch_each_returns(name):
+    """With ``make_env`` the candidates run in one rollout of one block each: the same returns,
+    episode by episode (to float rounding), the same env steps, and the period's env's generator and
+    the global stream left where one batch each leaves them (Hopper's initial states are
+    random, navigation's puddles block steps); a candidate count never seen builds its env."""
+    from llirl.envs import LocomotionEnv
+    from llirl.methods.llirl_hooks import PolicyComparison
+
+    def make(rows: int, seed: int = 3):
+        if name == "hopper":
+            return LocomotionEnv("hopper", batch_size=rows, horizon=12,
+                                 generator=torch.Generator().manual_seed(seed))  # fmt: skip
+        env = NavigationEnv(name, batch_size=rows, horizon=12)
+        if name == "puddle":
+            env.set_task(env.task_sampler().sample(1, torch.Generator().manual_seed(2))[0])
+        return env
+
+    results = []
+    env = make(4)
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(0)
+        actors = [GaussianMLPActor(env.obs_dim, env.act_dim, hidden=(8, 8)) for _ in range(3)]
+    policies = {k: a.state_dict() for k, a in zip(START_CANDIDATES, actors, strict=True)}
+    for wide in (None, make):
+        env, actor = make(4), actors[1]
+        comparison = PolicyComparison(env, actor, generator=torch.Generator().manual_seed(4),
+                                      make_env=wide)  # fmt: skip
+        before = torch.get_rng_state()
+        three = comparison.returns(policies)
+        two = comparison.returns({k: policies[k] for k in ("cluster", "last")})
+        assert torch.equal(torch.get_rng_state(), before)
+        state = None if env.generator is None else env.generator.get_state()
+        results.append((three, two, state))
+        assert (len(comparison._wide) == 2) == (wide is not None)
+    (three, two, state), (three_w, two_w, state_w) = results
+    for a, b in ((three, three_w), (two, two_w)):
+        assert a[1] == b[1] and list(a[0]) == list(b[0])
+        # the same numbers; a wider tensor may round a last bit otherwise (SIMD tails)
+        assert all(torch.allclose(a[0][k], b[0][k], rtol=1e-6, atol=1e-5) for k in a[0])
+    assert not torch.equal(three[0]["cluster"], three[0]["last"])
+    assert state is None or torch.equal(state, state_w)
+
+
+def test_side_by_side_refuses_what_it_cannot_reproduce():
+    """Only the actor's own Gaussian sampling is reproduced: a subclass with its own ``sample``
+    or a mean network with parameters outside linear layers runs one batch per candidate."""
+    from llirl.policies.gaussian import SideBySide
+
+    actor = GaussianMLPActor(2, 2, hidden=(4,))
+    assert SideBySide.supports(actor)
+
+    class Tempered(GaussianMLPActor):
+        def sample(self, observation):
+            return super().sample(observation)
+
+    assert not SideBySide.supports(Tempered(2, 2, hidden=(4,)))
+    normed = GaussianMLPActor(2, 2, hidden=(4,))
+    normed.mean_net.insert(1, torch.nn.LayerNorm(4))
+    assert not SideBySide.supports(normed)
+    with pytest.raises(ValueError, match="GaussianMLPActor"):
+        SideBySide(normed, [normed.state_dict()], None)
 
 
 def test_a_frozen_explorer_keeps_the_first_periods_policy_and_counts_its_steps(tmp_path):

@@ -241,3 +241,25 @@ def test_run_is_deterministic_on_locomotion(tmp_path):
     np.testing.assert_array_equal(
         np.load(tmp_path / "a" / "returns.npy"), np.load(tmp_path / "b" / "returns.npy")
     )
+
+
+def test_replicated_rows_start_where_one_block_would():
+    """``replicas = c``: a full reset gives every block of ``m / c`` rows the initial states an
+    env of ``m / c`` rows draws from the same generator state, and leaves the generator where
+    that env leaves it; partial resets draw per row as always; ``c`` must divide ``m``."""
+    wide = LocomotionEnv("hopper", batch_size=6, horizon=5,
+                         generator=torch.Generator().manual_seed(7))  # fmt: skip
+    narrow = LocomotionEnv("hopper", batch_size=2, horizon=5,
+                           generator=torch.Generator().manual_seed(7))  # fmt: skip
+    wide.replicas = 3
+    blocks = wide.reset_rows().view(3, 2, -1)
+    assert torch.equal(blocks[0], narrow.reset_rows())
+    assert torch.equal(blocks[1], blocks[0]) and torch.equal(blocks[2], blocks[0])
+    assert wide.generator is not None and narrow.generator is not None
+    assert torch.equal(wide.generator.get_state(), narrow.generator.get_state())
+    rows = torch.tensor([True, False, False, True, False, False])
+    again = wide.reset_rows(rows).view(3, 2, -1)
+    assert not torch.equal(again[0, 0], again[1, 1])
+    wide.replicas = 4
+    with pytest.raises(ValueError, match="replicas=4"):
+        wide.reset_rows()

@@ -79,6 +79,9 @@ class BatchedTaskEnv(EnvBase):
         self._steps = torch.zeros(m, dtype=torch.long, device=self.device)
         #: The generator of random initial states (unused by deterministic resets).
         self.generator: torch.Generator | None = None
+        #: The rows are this many blocks that a full reset puts at the same initial states (see
+        #: :meth:`reset_rows`); 1: every row draws its own.
+        self.replicas = 1
         self.task = self.default_task().to(self.device).expand(m, self.task_dim).clone()
 
     # ----------------------------------------------------------------------------- subclass API
@@ -136,12 +139,38 @@ class BatchedTaskEnv(EnvBase):
 
     # --------------------------------------------------------------------- tensor-level API
     def reset_rows(self, rows: torch.Tensor | None = None) -> torch.Tensor:
-        """Resets the selected rows (all when ``None``) and returns every row's observation."""
+        """Resets the selected rows (all when ``None``) and returns every row's observation.
+
+        With :attr:`replicas` ``= c > 1`` a full reset draws the first block's initial states
+        and replays the same draws for every other block of ``m / c`` rows: each block starts
+        where an env of ``m / c`` rows would, from the same generator state (common random
+        numbers for policies run side by side, one per block). The generator ends where that
+        one env's reset leaves it."""
         if rows is None:
+            if self.replicas > 1:
+                self._reset_replicated()
+                self._steps.zero_()
+                return self._observe()
             rows = torch.ones(self.num_rows, dtype=torch.bool, device=self.device)
         self._reset_state(rows)
         self._steps[rows] = 0
         return self._observe()
+
+    def _reset_replicated(self) -> None:
+        copies, generator = self.replicas, self.generator
+        if self.num_rows % copies:
+            raise ValueError(f"replicas={copies} does not divide the {self.num_rows} rows")
+        block = self.num_rows // copies
+        # without a generator of its own, a reset draws from the global stream
+        state = torch.get_rng_state() if generator is None else generator.get_state()
+        for b in range(copies):
+            if generator is None:
+                torch.set_rng_state(state)
+            else:
+                generator.set_state(state)
+            rows = torch.zeros(self.num_rows, dtype=torch.bool, device=self.device)
+            rows[b * block : (b + 1) * block] = True
+            self._reset_state(rows)
 
     def advance(
         self, action: torch.Tensor

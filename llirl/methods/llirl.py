@@ -228,7 +228,10 @@ class LLIRL(LifelongMethod):
             comparison=None
             if self.start == "cluster"
             else PolicyComparison(
-                run.env, run.actor, generator=make_generator(seed, "compare", env.device)
+                run.env,
+                run.actor,
+                generator=make_generator(seed, "compare", env.device),
+                make_env=lambda rows: run.make_env(rows, torch.Generator()),
             ),
             graft=_entries("graft", self.graft, run.actor),
             optimizer=run.optimizer,

@@ -35,6 +35,7 @@ from llirl.mixture.models import build_windows, check_model, window_keys
 from llirl.periods.hooks import PeriodClock
 from llirl.periods.state import LifelongState
 from llirl.policies.exploration import sampling_from
+from llirl.policies.gaussian import SideBySide
 
 
 def exploration_windows(
@@ -84,6 +85,15 @@ class PolicyComparison:
             clusters stay independent of the learner). ``None``: the global stream.
         max_steps: the episode length cap; needed for an env other than the project's (see
             :class:`~llirl.collectors.EpisodeCollector`).
+        make_env: ``make_env(rows)``, a fresh env of the run's kind with ``rows`` rows. Given
+            (``method=llirl`` gives it), the candidates run side by side in one rollout of one
+            block of ``m`` rows each (:class:`~llirl.policies.gaussian.SideBySide`; the env's
+            :attr:`~llirl.envs.BatchedTaskEnv.replicas` gives each block the same initial
+            states): the same random numbers, and the same returns (to float rounding), as
+            one batch per candidate, for about the cost of one on small envs. Used where it
+            applies (a :class:`~llirl.envs.BatchedTaskEnv` with reset-only transforms, an actor
+            that :meth:`~llirl.policies.gaussian.SideBySide.supports`); one batch per
+            candidate otherwise.
     """
 
     def __init__(
@@ -93,10 +103,13 @@ class PolicyComparison:
         *,
         generator: torch.Generator | None = None,
         max_steps: int | None = None,
+        make_env: Callable[[int], BatchedTaskEnv] | None = None,
     ) -> None:
         self.scratch = copy.deepcopy(actor)
         self.collector = EpisodeCollector(env, self.scratch, max_steps=max_steps)
         self.generator = generator
+        self.make_env = make_env
+        self._wide: dict[int, EpisodeCollector] = {}  # by number of candidates, built once
 
     def _env_generator(self) -> torch.Generator | None:
         env = self.collector.env
@@ -109,9 +122,12 @@ class PolicyComparison:
         """``({name: episode returns [m]}, env steps of all batches)``: one batch with each
         policy's weights, in the mapping's order, all on the same random numbers."""
         seed = int(torch.randint(2**62, (1,), generator=self.generator))
+        device = self.collector.env.device or "cpu"
+        wide = self._side_by_side(len(policies))
+        if wide is not None:
+            return self._returns_side_by_side(wide, policies, seed, device)
         env_generator = self._env_generator()
         env_state = None if env_generator is None else env_generator.get_state()
-        device = self.collector.env.device or "cpu"
         out: dict[str, torch.Tensor] = {}
         steps = 0
         for name, policy in policies.items():
@@ -125,6 +141,56 @@ class PolicyComparison:
             out[name] = episode_returns(batch).double()
             steps += int(batch.get(MASK_KEY).sum())
         return out, steps
+
+    def _side_by_side(self, count: int) -> EpisodeCollector | None:
+        """The collector of one rollout of ``count`` candidates side by side, ``None`` where
+        that does not apply (see ``make_env``)."""
+        if self.make_env is None or count < 2 or self.collector._fast_env is None:
+            return None
+        if not SideBySide.supports(self.scratch):
+            return None
+        wide = self._wide.get(count)
+        if wide is None:
+            rows = count * self.collector.num_rows
+            env = self.make_env(rows)
+            if not isinstance(env, BatchedTaskEnv) or env.num_rows != rows:
+                raise ValueError(f"make_env({rows}) must return a BatchedTaskEnv of {rows} rows")
+            env.replicas = count
+            wide = self._wide[count] = EpisodeCollector(
+                env, self.scratch, max_steps=self.collector.max_steps
+            )
+        return wide
+
+    def _returns_side_by_side(
+        self,
+        wide: EpisodeCollector,
+        policies: Mapping[str, dict[str, torch.Tensor]],
+        seed: int,
+        device: torch.device | str,
+    ) -> tuple[dict[str, torch.Tensor], int]:
+        """:meth:`returns` in one rollout: the period's env's task and generator lent to the
+        wide env, whose blocks start where the period's env would."""
+        base = self.collector._fast_env
+        env = wide._fast_env
+        assert base is not None and isinstance(env, BatchedTaskEnv)
+        env.set_task(base.task.repeat(len(policies), 1))
+        env.set_generator(base.generator)
+        noise = torch.Generator(device=device).manual_seed(seed)
+        wide.policy = SideBySide(self.scratch, list(policies.values()), noise)  # type: ignore[arg-type]
+        try:
+            with torch.random.fork_rng(devices=[]):
+                torch.manual_seed(seed)
+                batch = wide.rollout()
+        finally:
+            env.set_generator(None)
+        m, out = self.collector.num_rows, {}
+        for b, name in enumerate(policies):
+            # each block's batch cut where its own rollout would have stopped: a float sum
+            # over more (masked) steps would round differently
+            block = batch[b * m : (b + 1) * m]
+            length = int(block.get(MASK_KEY).sum(-1).max())
+            out[name] = episode_returns(block[:, :length]).double()
+        return out, int(batch.get(MASK_KEY).sum())
 
     def state_dict(self) -> dict[str, Any]:
         generator = None if self.generator is None else self.generator.get_state()

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import torch
 from tensordict import TensorDictBase
@@ -152,6 +152,69 @@ class GaussianMLPActor(TensorDictModuleBase):
         tensordict.set(self.action_key, action)
         tensordict.set(self.log_prob_key, log_prob)
         return tensordict
+
+
+class SideBySide:
+    """Several weight sets of one :class:`GaussianMLPActor`, each on its own block of rows of one
+    batch, sharing one noise draw: block ``b`` acts as the actor with ``policies[b]`` would,
+    drawing from a generator in the same state, on an env of one block's rows.
+
+    What one rollout over ``c`` blocks buys over ``c`` rollouts of one: the per-step cost of a
+    small env and of the Python around it is paid once (every layer is one batched matrix
+    product over the blocks). Only the actor's own :meth:`GaussianMLPActor.sample` is
+    reproduced; :meth:`supports` says whether an actor is one.
+
+    Args:
+        actor: the actor whose structure the weight sets share (its own weights are not used).
+        policies: ``c`` state dicts of ``actor``.
+        generator: the generator of the shared noise; the global stream when ``None``.
+    """
+
+    history = 1
+
+    def __init__(
+        self,
+        actor: GaussianMLPActor,
+        policies: Sequence[Mapping[str, torch.Tensor]],
+        generator: torch.Generator | None,
+    ) -> None:
+        if not self.supports(actor) or not policies:
+            raise ValueError("SideBySide needs a GaussianMLPActor and at least one state dict")
+        self.copies, self.generator = len(policies), generator
+        self.layers: list[tuple[torch.Tensor, torch.Tensor] | nn.Module] = []
+        for i, layer in enumerate(actor.mean_net):
+            if isinstance(layer, nn.Linear):
+                weight = torch.stack([p[f"mean_net.{i}.weight"] for p in policies])
+                bias = torch.stack([p[f"mean_net.{i}.bias"] for p in policies])
+                self.layers.append((bias.unsqueeze(1), weight.transpose(1, 2)))
+            else:
+                self.layers.append(layer)
+        self.log_std = torch.stack([p["log_std"] for p in policies]).unsqueeze(1)  # [c, 1, A]
+
+    @staticmethod
+    def supports(actor: object) -> bool:
+        """Whether ``actor`` samples as :class:`GaussianMLPActor` does, from a mean network of
+        linear layers and parameter-free activations."""
+        return (
+            isinstance(actor, GaussianMLPActor)
+            and type(actor).sample is GaussianMLPActor.sample
+            and all(
+                isinstance(layer, nn.Linear) or not any(True for _ in layer.parameters())
+                for layer in actor.mean_net
+            )
+        )
+
+    @torch.no_grad()
+    def sample(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(action [c * k, A], log_prob [c * k])`` for ``c`` blocks of ``k`` rows."""
+        x = observation.reshape(self.copies, -1, observation.shape[-1])
+        for layer in self.layers:
+            x = torch.baddbmm(layer[0], x, layer[1]) if isinstance(layer, tuple) else layer(x)
+        # one draw of one block's shape, as each weight set's own rollout would draw it
+        noise = torch.randn(x.shape[1:], generator=self.generator, device=x.device, dtype=x.dtype)
+        action = x + noise * self.log_std.exp()
+        log_prob = (-0.5 * noise.pow(2) - self.log_std - _LOG_SQRT_2PI).sum(-1)
+        return action.reshape(-1, action.shape[-1]), log_prob.reshape(-1)
 
 
 class UniformPolicy(TensorDictModuleBase):
