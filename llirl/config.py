@@ -157,6 +157,8 @@ def _validate_env(cfg: DictConfig) -> None:
         check_range(
             cfg, "env.noise_dof", lambda v: v > 0, "> 0 (inf: Gaussian noise)", infinite=True
         )
+    if _get(cfg, "env.prior_precision", None) is not None:
+        check_range(cfg, "env.prior_precision", lambda v: v > 0, "> 0")
     if _get(cfg, "env.velocity_range", None) is not None:
         rng = _get(cfg, "env.velocity_range")
         ok = OmegaConf.is_list(rng) and len(rng) == 2

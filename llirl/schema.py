@@ -80,6 +80,7 @@ class NavigationEnvSchema:
     explore_episodes: int = 1
     explore: Optional[str] = None  # noqa: UP045
     noise_dof: Optional[float] = None  # noqa: UP045
+    prior_precision: Optional[float] = None  # noqa: UP045
 
 
 @dataclass
@@ -93,6 +94,7 @@ class LocomotionEnvSchema:
     explore_episodes: int = 3
     explore: Optional[str] = None  # noqa: UP045
     noise_dof: Optional[float] = None  # noqa: UP045
+    prior_precision: Optional[float] = None  # noqa: UP045
 
 
 @dataclass
@@ -108,6 +110,7 @@ class DMControlEnvSchema:
     explore_episodes: int = 3
     explore: Optional[str] = None  # noqa: UP045
     noise_dof: Optional[float] = None  # noqa: UP045
+    prior_precision: Optional[float] = None  # noqa: UP045
 
 
 @dataclass

@@ -217,6 +217,21 @@ def test_an_env_config_sets_the_exploration_and_the_noise_the_method_leaves_open
     assert r.method.mixture.noise_dof is None  # the t-distribution's limit: Gaussian
 
 
+def test_type_ii_fixes_the_prior_precision_other_envs_choose_it(tmp_path):
+    """Type II's env config fixes the models' prior precision (0.1); the method's setting wins;
+    ``env.prior_precision=null`` and every other env leave it to the first period's data."""
+    puddle = ("env=navigation/puddle", "method=llirl")
+    mixture = build_run(compose_config(*TINY, *puddle), tmp_path / "a").method.mixture
+    assert mixture.prior_precision == 0.1 and not mixture.choose_precision
+    mixture = build_run(compose_config(*TINY, *puddle, "method.mixture.prior_precision=2"),
+                        tmp_path / "b").method.mixture  # fmt: skip
+    assert mixture.prior_precision == 2.0 and not mixture.choose_precision
+    for i, extra in enumerate((("env=navigation/puddle", "env.prior_precision=null"),
+                               ("env=navigation/goal",), ("env=navigation/both",))):  # fmt: skip
+        r = build_run(compose_config(*TINY, "method=llirl", *extra), tmp_path / f"c{i}")
+        assert r.method.mixture.choose_precision, extra
+
+
 def test_a_copied_policy_brings_its_optimiser_state():
     actor = torch.nn.Linear(3, 2)
     opt = torch.optim.Adam(actor.parameters(), lr=1e-3)

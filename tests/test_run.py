@@ -131,6 +131,7 @@ BAD = [
     ("env=locomotion/ant_vel,env.explore_episodes=0", "env.explore_episodes"),
     ("method=llirl,env.explore=greedy", "env.explore"),
     ("method=llirl,env.noise_dof=0", "env.noise_dof"),
+    ("method=llirl,env=navigation/puddle,env.prior_precision=-1", "env.prior_precision"),
     ("method=llirl,method.mixture.noise_dof=-1", "method.mixture.noise_dof"),
 ]  # fmt: skip
 

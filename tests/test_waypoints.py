@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
+from omegaconf import OmegaConf
 
 from llirl.collectors.episodes import EpisodeCollector
 from llirl.envs.navigation import NavigationEnv
 from llirl.policies import UniformPolicy, WaypointExplorer
 from llirl.policies.exploration import ExplorationPolicy
+from tests.conftest import CONF, compose_config
 
 
 def _explorer(seed: int = 0, **kwargs) -> WaypointExplorer:
@@ -89,9 +92,10 @@ def test_bad_settings_are_refused(args, match):
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_type_ii_layouts_recurring_are_found_with_the_envs_explorer_and_the_defaults(seed):
-    """Type II's env config: its own explorer (``explore: env``), Gaussian noise, the default
-    evidence. Three puddle layouts from the paper's distribution recurring over 12 periods, one
-    batch of 16 episodes a period: the layouts are the clusters."""
+    """Type II's env config: its own explorer (``explore: env``), Gaussian noise, its prior
+    precision, the default evidence. Three puddle layouts from the paper's distribution
+    recurring over 12 periods, one batch of 16 episodes a period: the layouts are the
+    clusters."""
     from sklearn.metrics import adjusted_rand_score
 
     from llirl.mixture import EnvModelMixture, build_windows
@@ -100,7 +104,9 @@ def test_type_ii_layouts_recurring_are_found_with_the_envs_explorer_and_the_defa
     layouts = env.task_sampler().sample(3, generator=torch.Generator().manual_seed(100 + seed))
     truth = [0, 1, 2, 1, 0, 2, 1, 0, 2, 0, 1, 2]
     explorer = EpisodeCollector(env, env.exploration_policy(torch.Generator().manual_seed(seed)))
-    mixture = EnvModelMixture(4, 2, noise_dof=float("inf"),
+    config = OmegaConf.load(CONF / "env" / "navigation" / "puddle.yaml")
+    mixture = EnvModelMixture(4, 2, noise_dof=float(config.noise_dof),
+                              prior_precision=float(config.prior_precision),
                               generator=torch.Generator().manual_seed(seed))  # fmt: skip
     found = []
     for k in truth:
@@ -109,3 +115,22 @@ def test_type_ii_layouts_recurring_are_found_with_the_envs_explorer_and_the_defa
         found.append(mixture.infer(x, y, episodes).cluster)
     assert adjusted_rand_score(truth, found) == 1.0, found
     assert mixture.num_clusters == 3
+
+
+@pytest.mark.slow
+def test_type_ii_whole_run_whose_first_layout_lies_off_the_explorers_paths(tmp_path):
+    """The sequence whose first layout puts its puddles where the explorer seldom goes (seed 0,
+    3 layouts over 12 periods, 20 iterations a period, the defaults): with the prior precision
+    the first period chose (1e-4) its revisits opened new clusters and the other two layouts
+    merged (ARI 0.21, 6 clusters); with Type II's own (0.1) the layouts are found."""
+    from sklearn.metrics import adjusted_rand_score
+
+    from llirl.trainer import build_run
+
+    cfg = compose_config("method=llirl", "env=navigation/puddle", "schedule=recurring",
+                         "schedule.num_tasks=3", "schedule.num_periods=12",
+                         "train.iterations=20", "seed=0", "eval.every=0")  # fmt: skip
+    summary = build_run(cfg, tmp_path).train()
+    truth = np.load(tmp_path / "labels.npy")
+    assert adjusted_rand_score(truth, summary["assignments"]) >= 0.8, summary["assignments"]
+    assert 3 <= summary["num_clusters"] <= 4

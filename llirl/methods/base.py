@@ -49,6 +49,10 @@ class RunInfo:
             noise (``inf``: Gaussian). A family whose tasks differ by small amounts on few steps
             (navigation Type II) sets Gaussian noise, so that those steps are not discounted as
             outliers, and explores with the trained policy, which goes where the tasks differ.
+        prior_precision: the env config's prior precision of the environment models' weights;
+            ``None``: chosen on the first period's data. Type II fixes it: where the first
+            period's puddles lie off the explorer's paths, its smooth data choose a prior so
+            weak that the models of the next layouts explain their puddles as noise.
         settings: the env, learner and policy settings as plain containers (for cache keys).
     """
 
@@ -60,6 +64,7 @@ class RunInfo:
     explore_episodes: int = 1
     explore: str = "uniform"
     noise_dof: float = 4.0
+    prior_precision: float | None = None
     settings: dict[str, Any] = field(default_factory=dict)
 
 

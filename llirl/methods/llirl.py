@@ -30,7 +30,7 @@ from llirl.choices import (
 )
 from llirl.collectors.episodes import EpisodeCollector
 from llirl.errors import ConfigError
-from llirl.methods.base import LifelongMethod, RunContext
+from llirl.methods.base import LifelongMethod, RunContext, RunInfo
 from llirl.methods.library import PolicyLibrary, as_names, check_entries
 from llirl.methods.llirl_hooks import (
     ClusterInferenceHook,
@@ -70,17 +70,21 @@ def _family(mixture: str | MixtureFactory) -> MixtureFactory:
     return mixture
 
 
-def _takes_env_noise(factory: MixtureFactory) -> bool:
-    """Whether the family has a ``noise_dof`` that is left to the env config (``None``)."""
+#: The family settings an env config may give (``RunInfo`` fields of the same names).
+ENV_MIXTURE_SETTINGS = ("noise_dof", "prior_precision")
+
+
+def _left_to_env(factory: MixtureFactory, name: str) -> bool:
+    """Whether the family has a setting ``name`` that is left to the env config (``None``)."""
     func = factory.func if isinstance(factory, functools.partial) else factory
     keywords = factory.keywords if isinstance(factory, functools.partial) else {}
     try:
-        parameter = inspect.signature(func).parameters.get("noise_dof")
+        parameter = inspect.signature(func).parameters.get(name)
     except (TypeError, ValueError):  # a callable without a signature
         return False
     if parameter is None:
         return False
-    return keywords.get("noise_dof", parameter.default) is None
+    return keywords.get(name, parameter.default) is None
 
 
 class LLIRL(LifelongMethod):
@@ -98,7 +102,9 @@ class LLIRL(LifelongMethod):
             ``functools.partial(EnvModelMixture, num_features=128)``: what the
             ``method/mixture`` group builds from its family's keys. A family with a
             ``noise_dof`` left at ``None`` takes the environment config's ``noise_dof``
-            (``4`` unless it says otherwise; ``inf`` is Gaussian noise).
+            (``4`` unless it says otherwise; ``inf`` is Gaussian noise), one with a
+            ``prior_precision`` left at ``None`` the env config's ``prior_precision`` (chosen
+            on the first period's data unless it says otherwise).
         zeta, likelihood, temperature, hard_counts, normalise: the settings every family shares
             (see :class:`~llirl.mixture.MixtureBase`).
         window: ``h``, consecutive steps per environment-model sample.
@@ -190,9 +196,7 @@ class LLIRL(LifelongMethod):
         if self.explore is None:
             self.explore = cast(ExploreMode, run.info.explore)  # refused by the explorer if bad
             explore_key = "env.explore"
-        settings = dict(self.mixture_settings)
-        if _takes_env_noise(self.family):
-            settings["noise_dof"] = run.info.noise_dof
+        settings = self._family_settings(run.info)
         seed = run.info.seed
         try:
             width = input_dim(kind, env.obs_dim, env.act_dim, getattr(env, "reward_input_dim", 0))
@@ -240,6 +244,14 @@ class LLIRL(LifelongMethod):
             on_result=self._record,
         )
         self.write_back = PolicyWriteBackHook(self.library, run.actor, run.optimizer)
+
+    def _family_settings(self, info: RunInfo) -> dict[str, Any]:
+        """The mixture's settings, with those the family leaves to the env config filled in."""
+        settings = dict(self.mixture_settings)
+        for name in ENV_MIXTURE_SETTINGS:
+            if _left_to_env(self.family, name):
+                settings[name] = getattr(info, name)
+        return settings
 
     def hooks(self) -> list[TrainerHookBase]:
         return [self.inference, self.write_back]

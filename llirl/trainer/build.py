@@ -44,7 +44,7 @@ from llirl.transforms.task_schedule import TaskSchedule
 #: The ``schedule`` keys that describe a generated sequence (:class:`SequenceSpec`).
 SEQUENCE_KEYS = tuple(f.name for f in dataclasses.fields(SequenceSpec))
 #: Keys of an environment node that are not constructor arguments.
-ENV_META_KEYS = ("name", "model", "explore_episodes", "explore", "noise_dof")
+ENV_META_KEYS = ("name", "model", "explore_episodes", "explore", "noise_dof", "prior_precision")
 
 
 def instantiate_node(
@@ -190,6 +190,7 @@ _ENV_FOR_METHODS: tuple[tuple[str, str, Callable[[Any], Any]], ...] = (
     ("explore_episodes", "explore_episodes", int),
     ("explore", "explore", str),
     ("noise_dof", "noise_dof", float),
+    ("prior_precision", "prior_precision", float),
 )
 
 

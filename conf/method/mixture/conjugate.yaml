@@ -9,7 +9,8 @@ _partial_: true               # LLIRL builds it once the env's sizes are known
 num_features: 256             # random Fourier features on top of a constant and the inputs
 lengthscale: null             # their lengthscale, relative to a normalised input's norm;
                               # null: the first period's data choose it (largest marginal likelihood)
-prior_precision: null         # the weights' prior precision relative to the noise's; null: as above
+prior_precision: null         # the weights' prior precision relative to the noise's; null: the env
+                              # config's (env.prior_precision), and where it has none, as above
 min_sigma: 0.05               # prior guess of the noise std, as a fraction of the targets' spread
 noise_dof: null               # Student-t noise with these degrees of freedom (steps no smooth model
                               # fits weigh little); .inf: Gaussian noise (the exact conjugate model);
