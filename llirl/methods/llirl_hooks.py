@@ -174,7 +174,7 @@ class PolicyComparison:
         env = wide._fast_env
         assert base is not None and isinstance(env, BatchedTaskEnv)
         env.set_task(base.task.repeat(len(policies), 1))
-        env.set_generator(base.generator)
+        env.set_generator(self._env_generator())
         noise = torch.Generator(device=device).manual_seed(seed)
         wide.policy = SideBySide(self.scratch, list(policies.values()), noise)  # type: ignore[arg-type]
         try:

@@ -43,8 +43,18 @@ from llirl.transforms.task_schedule import TaskSchedule
 
 #: The ``schedule`` keys that describe a generated sequence (:class:`SequenceSpec`).
 SEQUENCE_KEYS = tuple(f.name for f in dataclasses.fields(SequenceSpec))
-#: Keys of an environment node that are not constructor arguments.
-ENV_META_KEYS = ("name", "model", "explore_episodes", "explore", "noise_dof", "prior_precision")
+#: The env config's settings for the methods: (its key, the :class:`RunInfo` field, the type);
+#: a key the env config leaves out keeps :class:`RunInfo`'s default.
+_ENV_FOR_METHODS: tuple[tuple[str, str, Callable[[Any], Any]], ...] = (
+    ("model", "env_model", str),
+    ("explore_episodes", "explore_episodes", int),
+    ("explore", "explore", str),
+    ("noise_dof", "noise_dof", float),
+    ("prior_precision", "prior_precision", float),
+)
+#: Keys of an environment node that are not constructor arguments: its name and the settings
+#: for the methods.
+ENV_META_KEYS = ("name", *(key for key, _, _ in _ENV_FOR_METHODS))
 
 
 def instantiate_node(
@@ -181,17 +191,6 @@ def build_actor(
         generator=generator,
     )
     return actor.to(env.device)
-
-
-#: The env config's settings for the methods: (its key, the :class:`RunInfo` field, the type);
-#: a key the env config leaves out keeps :class:`RunInfo`'s default.
-_ENV_FOR_METHODS: tuple[tuple[str, str, Callable[[Any], Any]], ...] = (
-    ("model", "env_model", str),
-    ("explore_episodes", "explore_episodes", int),
-    ("explore", "explore", str),
-    ("noise_dof", "noise_dof", float),
-    ("prior_precision", "prior_precision", float),
-)
 
 
 def run_info(cfg: DictConfig) -> RunInfo:
