@@ -13,6 +13,8 @@ meta-parameters. Second order by default: the outer gradient flows through the i
 
 from __future__ import annotations
 
+import functools
+import operator
 from typing import TYPE_CHECKING, Any
 
 import torch
@@ -141,7 +143,9 @@ class MAML(PretrainedRestart):
         if self.first_order:
             grads = {k: g.detach() for k, g in grads.items()}
         if self.inner_max_grad_norm is not None:
-            norm = torch.sqrt(sum(g.flatten(1).pow(2).sum(-1) for g in grads.values()))
+            # summed left to right, as the builtin sum would (which types as int | Tensor)
+            squares = [g.flatten(1).pow(2).sum(-1) for g in grads.values()]
+            norm = torch.sqrt(functools.reduce(operator.add, squares))
             scale = (self.inner_max_grad_norm / (norm + 1e-6)).clamp(max=1.0)
             grads = {k: g * scale.view(-1, *([1] * (g.dim() - 1))) for k, g in grads.items()}
         return {k: params[k] - self.inner_lr * grads[k] for k in params}
