@@ -333,9 +333,11 @@ def _check_moved(key: str, value: str) -> None:
         )
 
 
-#: Keys that may differ between a run and its resumption: none changes what the run computes
-#: (``checkpoint``: how many checkpoints are kept; runs saved before it existed lack it).
-RESUME_FREE_KEYS = ("resume", "progress", "checkpoint")
+#: Keys (a top-level group, or one dotted key) that may differ between a run and its
+#: resumption: none changes what the run computes (``checkpoint``: how many checkpoints are
+#: kept; ``method.pretrain_checkpoint_s``: how often MAML saves its meta-training's progress;
+#: runs saved before either existed lack it).
+RESUME_FREE_KEYS = ("resume", "progress", "checkpoint", "method.pretrain_checkpoint_s")
 
 
 def differing_keys(saved: DictConfig, current: DictConfig) -> list[str]:
@@ -356,4 +358,5 @@ def differing_keys(saved: DictConfig, current: DictConfig) -> list[str]:
 
     a, b = flat(saved), flat(current)
     keys = sorted(set(a) | set(b))
-    return [k for k in keys if k.split(".")[0] not in RESUME_FREE_KEYS and a.get(k) != b.get(k)]
+    free = [k for k in keys if k in RESUME_FREE_KEYS or k.split(".")[0] in RESUME_FREE_KEYS]
+    return [k for k in keys if k not in free and a.get(k) != b.get(k)]

@@ -32,6 +32,9 @@ CONFIG_FILE = "config.yaml"
 #: before it are kept beside it as ``checkpoint.1.pt``, ``checkpoint.2.pt``, ...
 #: (:func:`checkpoint_name`; ``checkpoint.keep`` of them in all).
 CHECKPOINT_FILE = "checkpoint.pt"
+#: MAML: the meta-training's progress while it runs (parameters, optimiser, random streams), which
+#: a resumed run continues from; deleted once the first period's checkpoint holds the result.
+PRETRAIN_FILE = "pretrain.pt"
 #: Held (``flock``) by the one process that writes the run directory; holds its pid and host.
 LOCK_FILE = "run.lock"
 #: LLIRL: one JSON record per period (the inference's prior, likelihoods, posterior, cluster).

@@ -215,6 +215,7 @@ class MAMLSchema(RobustSchema):
     inner_max_grad_norm: Optional[float] = MISSING  # noqa: UP045
     first_order: bool = MISSING
     outer_lr: float = MISSING
+    pretrain_checkpoint_s: float = MISSING
 
 
 @dataclass

@@ -64,7 +64,9 @@ def _prepare(cfg: DictConfig, run_dir: Path) -> LifelongRun | None:
     """Builds the run, or resumes it; ``None`` when a resumed run is already complete.
 
     A run started afresh (no ``resume``, or nothing to resume) deletes the checkpoints it finds,
-    so that it can never be resumed, later, from the state of the run it replaces.
+    so that it can never be resumed, later, from the state of the run it replaces; a resumed run
+    with no period finished keeps the pre-training's progress (MAML's meta-training) and
+    continues it.
     """
     saved_path = run_dir / CONFIG_FILE
     if cfg.get("resume") and saved_path.is_file():
@@ -83,7 +85,7 @@ def _prepare(cfg: DictConfig, run_dir: Path) -> LifelongRun | None:
     if cfg.get("resume") and run.resume():
         print(f"resuming {run_dir} after period {run.state.periods_done}", file=sys.stderr)
     else:
-        discard_checkpoints(run_dir)
+        discard_checkpoints(run_dir, keep_pretraining=bool(cfg.get("resume")))
         atomic_write_bytes(saved_path, OmegaConf.to_yaml(cfg).encode())
     run.resume_command = _resume_command(run_dir)
     return run

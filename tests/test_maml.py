@@ -3,12 +3,18 @@
 from __future__ import annotations
 
 import copy
+import logging
 
+import numpy as np
+import pytest
 import torch
 
 from llirl.collectors import EpisodeCollector
 from llirl.envs import NavigationEnv
+from llirl.errors import RunInterrupted
 from llirl.objectives import ReinforceLoss
+from llirl.rundir import PRETRAIN_FILE
+from llirl.storage import read_verified
 from llirl.trainer import build_run
 from tests.conftest import TINY, compose_config, returns_before_and_after_pretraining
 
@@ -79,3 +85,68 @@ def test_meta_training_improves_the_return_on_random_tasks(tmp_path):
     )  # fmt: skip
     # measured: about -92 before and -40 after 15 meta-iterations
     assert after > before + 10, (before, after)
+
+
+def _meta_trained(tmp_path, *extra):
+    """A tiny run of six meta-iterations, no cache: what a continued meta-training must equal."""
+    return tiny_maml(tmp_path, "method.pretrain_iterations=6", "method.pretrain_cache=false",
+                     "method.pretrain_checkpoint_s=0", *extra)  # fmt: skip
+
+
+def _stopped_after(run, iterations: int) -> None:
+    """Trains ``run`` as if SIGINT came during meta-iteration ``iterations + 1``."""
+    calls, stop_if_asked = [0], run.stop_if_asked
+
+    def stop_if_asked_late() -> None:
+        calls[0] += 1
+        if calls[0] == iterations:
+            run.request_stop()
+        stop_if_asked()
+
+    run.stop_if_asked = stop_if_asked_late
+    with pytest.raises(RunInterrupted):
+        run.train()
+
+
+def _same_result(run, ref) -> bool:
+    """The same universal policy, pre-training steps and returns, bit for bit."""
+    a, b = run.method, ref.method
+    same_policy = all(torch.equal(a.universal[k], b.universal[k]) for k in b.universal) and set(
+        a.universal
+    ) == set(b.universal)
+    same_steps = a.pretrain_info["pretrain_env_steps"] == b.pretrain_info["pretrain_env_steps"]
+    return same_policy and same_steps and np.array_equal(run.state.returns, ref.state.returns)
+
+
+def test_meta_training_stopped_midway_continues_bit_identically(tmp_path, caplog):
+    ref = _meta_trained(tmp_path / "ref")
+    ref.train()
+    _stopped_after(_meta_trained(tmp_path / "run"), 3)
+    path = tmp_path / "run" / "run" / PRETRAIN_FILE
+    saved = read_verified(path)
+    assert saved["iteration"] == 3 and saved["env_steps"] > 0
+    again = _meta_trained(tmp_path / "run")  # a new process builds the run again
+    with caplog.at_level(logging.INFO, logger="llirl.methods.pretrained"):
+        again.train()
+    assert f"continuing the pre-training after iteration 3 ({path})" in caplog.text
+    assert _same_result(again, ref)
+    # the first period's checkpoint holds the result: the progress file is gone
+    assert not path.exists()
+
+
+@pytest.mark.parametrize("damage", ["other settings", "torn"])
+def test_meta_training_progress_of_other_settings_or_damaged_is_passed_over(
+    tmp_path, caplog, damage
+):
+    ref = _meta_trained(tmp_path / "ref")
+    ref.train()
+    extra = ["method.outer_lr=0.01"] if damage == "other settings" else []
+    _stopped_after(_meta_trained(tmp_path / "run", *extra), 3)
+    path = tmp_path / "run" / "run" / PRETRAIN_FILE
+    if damage == "torn":
+        path.write_bytes(path.read_bytes()[:-10])
+    run = _meta_trained(tmp_path / "run")
+    with caplog.at_level(logging.WARNING):
+        run.train()
+    assert f"{path} is not used" in caplog.text and "pre-training from the start" in caplog.text
+    assert _same_result(run, ref)

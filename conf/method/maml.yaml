@@ -11,5 +11,6 @@ inner_max_grad_norm: ${learner.max_grad_norm}  # inner gradient-norm clip, as th
 first_order: false                        # true drops the second-order terms
 outer_lr: 0.001                           # Adam step size of the outer (meta) update
 pretrain_iterations: ${train.iterations}   # meta-iterations
+pretrain_checkpoint_s: 60                 # seconds between saves of the meta-training's progress (resume=true continues it)
 pretrain_cache: true                      # reuse a meta-policy trained with the same settings
 pretrain_cache_dir: null                  # null: $LLIRL_CACHE_DIR or ~/.cache/llirl

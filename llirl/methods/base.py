@@ -101,6 +101,11 @@ class RunContext(Protocol):
         same update path as the lifelong loop (a torchrl ``Trainer``); returns the env steps."""
         ...
 
+    def stop_if_asked(self) -> None:
+        """Raises :class:`~llirl.errors.RunInterrupted` when the run was asked to stop (SIGINT,
+        SIGTERM): a method's own long loop (pre-training) calls it between iterations."""
+        ...
+
 
 class LifelongMethod:
     """Base class of the methods; every call has a do-nothing default.

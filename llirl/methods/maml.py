@@ -34,6 +34,8 @@ from llirl.policies.gaussian import (
 if TYPE_CHECKING:
     from tensordict import TensorDictBase
 
+    from llirl.envs.batched import BatchedTaskEnv
+
 Params = dict[str, torch.Tensor]
 
 
@@ -75,6 +77,9 @@ class MAML(PretrainedRestart):
             Defaults to ``1.0`` (the learner's).
         first_order: drop the second-order terms of the meta-gradient. Defaults to ``False``.
         outer_lr: Adam's step size on the meta-parameters. Defaults to ``1e-3``.
+        pretrain_checkpoint_s: seconds between saves of the meta-training's progress into the
+            run directory (``0``: after every meta-iteration); a resumed run continues from the
+            last one. Defaults to ``60``.
         pretrain_iterations: meta-iterations.
         pretrain_cache, pretrain_cache_dir: as for Robust.
     """
@@ -90,11 +95,15 @@ class MAML(PretrainedRestart):
         inner_max_grad_norm: float | None = 1.0,
         first_order: bool = False,
         outer_lr: float = 1e-3,
+        pretrain_checkpoint_s: float = 60.0,
         **kwargs: Any,
     ) -> None:
         super().__init__(**kwargs)
         if meta_batch < 1 or inner_steps < 1 or not inner_lr > 0 or not outer_lr > 0:
             raise ValueError("meta_batch, inner_steps >= 1 and inner_lr, outer_lr > 0 needed")
+        if not float(pretrain_checkpoint_s) >= 0:
+            raise ValueError(f"pretrain_checkpoint_s must be >= 0, got {pretrain_checkpoint_s}")
+        self.pretrain_checkpoint_s = float(pretrain_checkpoint_s)
         self.meta_batch, self.inner_lr, self.inner_steps = (
             int(meta_batch),
             float(inner_lr),
@@ -157,6 +166,28 @@ class MAML(PretrainedRestart):
         batch = collector.rollout()
         return batch.reshape(self.meta_batch, -1, batch.shape[-1])
 
+    def meta_loss(
+        self,
+        env: BatchedTaskEnv,
+        tasks: torch.Tensor,
+        collector: EpisodeCollector,
+        generator: torch.Generator,
+    ) -> tuple[torch.Tensor, int]:
+        """One meta-iteration's outer loss on ``tasks`` (``[meta_batch, task_dim]``), and the env
+        steps it took: ``inner_steps`` adaptation steps per task from the meta-parameters, each
+        on fresh episodes, then the adapted policies' REINFORCE loss on new episodes."""
+        env.set_task(tasks.repeat_interleave(self.run.info.episodes, dim=0))
+        meta = dict(self.run.actor.named_parameters())
+        fast = {name: p.unsqueeze(0).expand(self.meta_batch, *p.shape) for name, p in meta.items()}
+        steps = 0
+        for _ in range(self.inner_steps):
+            batch = self._rollout(collector, fast, generator)
+            steps += int(batch["collector", "mask"].sum())
+            fast = self.inner_step(fast, self.task_data(batch))
+        batch = self._rollout(collector, fast, generator)
+        steps += int(batch["collector", "mask"].sum())
+        return vmap(self.task_loss)(fast, self.task_data(batch)).mean(), steps
+
     def pretrain(self, run: RunContext, generator: torch.Generator) -> int:
         m, k = run.info.episodes, self.meta_batch
         env = run.make_env(k * m, generator)
@@ -164,24 +195,18 @@ class MAML(PretrainedRestart):
         collector = EpisodeCollector(env, run.actor)
         meta = dict(run.actor.named_parameters())
         outer = torch.optim.Adam(meta.values(), lr=self.outer_lr)
-        max_norm = run.info.max_grad_norm
-        steps = 0
-        for it in range(self.pretrain_iterations):
+        progress = self.track_progress(outer, generator, self.pretrain_checkpoint_s)
+        done, steps = progress.restore()
+        for it in range(done, self.pretrain_iterations):
             tasks = sampler.sample(k, generator)
-            env.set_task(tasks.repeat_interleave(m, dim=0))
-            fast = {name: p.unsqueeze(0).expand(k, *p.shape) for name, p in meta.items()}
-            for _ in range(self.inner_steps):
-                batch = self._rollout(collector, fast, generator)
-                steps += int(batch["collector", "mask"].sum())
-                fast = self.inner_step(fast, self.task_data(batch))
-            batch = self._rollout(collector, fast, generator)
-            steps += int(batch["collector", "mask"].sum())
-            loss = vmap(self.task_loss)(fast, self.task_data(batch)).mean()
+            loss, used = self.meta_loss(env, tasks, collector, generator)
+            steps += used
             if not torch.isfinite(loss):
                 raise NumericalError("meta-training loss", iteration=it + 1)
             outer.zero_grad()
             loss.backward()
-            if max_norm is not None:
-                torch.nn.utils.clip_grad_norm_(list(meta.values()), float(max_norm))
+            if run.info.max_grad_norm is not None:
+                torch.nn.utils.clip_grad_norm_(list(meta.values()), float(run.info.max_grad_norm))
             outer.step()
+            progress.iteration_done(it + 1, self.pretrain_iterations, steps)
         return steps

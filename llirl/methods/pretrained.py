@@ -12,6 +12,11 @@ package's version and of the source of the code that trains it (:func:`~llirl.co
 code_digest`), so that changed pre-training code is never served an old policy. A cache file is
 a verified file (:mod:`llirl.storage`): a damaged or planted one is pre-trained again and
 replaced, never loaded, and nothing in it runs.
+
+A long pre-training (MAML's meta-training: hours under the paper's locomotion protocol) saves its
+progress into the run directory as it goes (:class:`PretrainProgress`), and stops at an iteration's
+end when the run is asked to stop, so that an interrupted run continues it (``resume=true``)
+rather than starting it over.
 """
 
 from __future__ import annotations
@@ -30,10 +35,10 @@ from torchrl.envs import EnvBase
 
 from llirl import __version__
 from llirl.codehash import code_digest, modules_of
-from llirl.errors import DamagedFileError
+from llirl.errors import DamagedFileError, RunInterrupted
 from llirl.methods.base import LifelongMethod, RunContext
-from llirl.rundir import atomic_write_bytes
-from llirl.seeding import make_generator
+from llirl.rundir import PRETRAIN_FILE, atomic_write_bytes
+from llirl.seeding import global_rng_state, make_generator, set_global_rng_state
 from llirl.storage import encode, read_verified
 
 if TYPE_CHECKING:
@@ -45,6 +50,96 @@ DEFAULT_CACHE_DIR = Path(os.environ.get("LLIRL_CACHE_DIR", Path.home() / ".cache
 PRETRAIN_MODULES = frozenset({"llirl.trainer.build", "llirl.objectives"})
 
 log = logging.getLogger(__name__)
+
+
+class PretrainProgress:
+    """A pre-training loop's progress in the run directory, saved at iteration ends.
+
+    What is saved is everything the next iteration reads: the actor's parameters, the optimiser's
+    state, the pre-training generator and the global RNGs, with the iteration count and the env
+    steps so far. Continuing from it gives, bit for bit, the policy an uninterrupted pre-training
+    gives. The file is a verified file tagged with the run's cache key (:meth:`PretrainedRestart.
+    cache_key`): a damaged one, or one from other settings or other code, is passed over with a
+    warning and the pre-training starts over.
+
+    Args:
+        method: the method whose pre-training this is (its run, actor and cache key).
+        optimizer: the pre-training's optimiser.
+        generator: the pre-training stream.
+        interval_s: seconds between saves (``0``: at every iteration); the last iteration, and an
+            iteration after which the run was asked to stop, are always saved.
+    """
+
+    def __init__(
+        self,
+        method: PretrainedRestart,
+        optimizer: torch.optim.Optimizer,
+        generator: torch.Generator,
+        interval_s: float,
+    ) -> None:
+        self.method, self.optimizer, self.generator = method, optimizer, generator
+        self.interval_s = float(interval_s)
+        self.path = method.run.run_dir / PRETRAIN_FILE
+        self.key = method.cache_key()
+        self._saved_at = self._started_at = time.monotonic()
+        #: wall time of the pre-training in the sessions before this one (continued runs)
+        self.earlier_wall_s = 0.0
+
+    def restore(self) -> tuple[int, int]:
+        """Loads the saved progress when there is one of this run; returns ``(iterations done,
+        env steps)``, ``(0, 0)`` when the pre-training starts from the beginning."""
+        if not self.path.is_file():
+            return 0, 0
+        try:
+            state = read_verified(self.path, map_location=self.method.run.actor.log_std.device)
+            if state.get("key") != self.key:
+                raise DamagedFileError(self.path, "it belongs to other settings or other code")
+            self.method.run.actor.load_state_dict(state["actor"])
+            self.optimizer.load_state_dict(state["optimizer"])
+            self.generator.set_state(state["generator"])
+            set_global_rng_state(state["global_rng"])
+            done, steps = int(state["iteration"]), int(state["env_steps"])
+            self.earlier_wall_s = float(state["wall_time_s"])
+        except (DamagedFileError, KeyError, TypeError, AttributeError, RuntimeError) as exc:
+            reason = exc.reason if isinstance(exc, DamagedFileError) else f"bad layout ({exc})"
+            log.warning("pre-training progress %s is not used: %s; pre-training from the start",
+                        self.path, reason)  # fmt: skip
+            return 0, 0
+        log.info("continuing the pre-training after iteration %d (%s)", done, self.path)
+        return done, steps
+
+    def iteration_done(self, done: int, total: int, env_steps: int) -> None:
+        """Called after each iteration: saves when due, then stops the run if it was asked to.
+
+        Raises:
+            RunInterrupted: the run was asked to stop; the progress is saved.
+        """
+        try:
+            self.method.run.stop_if_asked()
+        except RunInterrupted:
+            self.save(done, total, env_steps)
+            raise
+        if done == total or time.monotonic() - self._saved_at >= self.interval_s:
+            self.save(done, total, env_steps)
+
+    def save(self, done: int, total: int, env_steps: int) -> None:
+        state = {
+            "key": self.key,
+            "iteration": done,
+            "env_steps": env_steps,
+            "actor": self.method.run.actor.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "generator": self.generator.get_state(),
+            "global_rng": global_rng_state(),
+            "wall_time_s": self.earlier_wall_s + time.monotonic() - self._started_at,
+        }
+        atomic_write_bytes(self.path, encode(state))
+        self._saved_at = time.monotonic()
+        log.info("pre-training: %d of %d iterations done, %d env steps", done, total, env_steps)
+
+    def discard(self) -> None:
+        """Deletes the saved progress (once a period's checkpoint holds the result)."""
+        self.path.unlink(missing_ok=True)
 
 
 class PretrainedRestart(LifelongMethod):
@@ -72,6 +167,7 @@ class PretrainedRestart(LifelongMethod):
         self.cache_dir = Path(pretrain_cache_dir) if pretrain_cache_dir else DEFAULT_CACHE_DIR
         self.universal: dict[str, torch.Tensor] | None = None
         self.pretrain_info: dict[str, Any] = {}
+        self.progress: PretrainProgress | None = None
 
     # ----------------------------------------------------------------------- subclass API
     def pretrain(self, run: RunContext, generator: torch.Generator) -> int:
@@ -81,6 +177,14 @@ class PretrainedRestart(LifelongMethod):
         from it while this runs (see :meth:`pretrain_streams`).
         """
         raise NotImplementedError
+
+    def track_progress(
+        self, optimizer: torch.optim.Optimizer, generator: torch.Generator, interval_s: float
+    ) -> PretrainProgress:
+        """For a :meth:`pretrain` that saves its progress: the :class:`PretrainProgress` of this
+        run's pre-training (call its ``restore`` before the first iteration)."""
+        self.progress = PretrainProgress(self, optimizer, generator, interval_s)
+        return self.progress
 
     def cache_settings(self) -> dict[str, Any]:
         """Method settings that change the universal policy (beyond the run's own)."""
@@ -155,10 +259,11 @@ class PretrainedRestart(LifelongMethod):
         start = time.perf_counter()
         with self.pretrain_streams(generator):
             steps = self.pretrain(run, generator)
+        earlier = 0.0 if self.progress is None else self.progress.earlier_wall_s
         self.universal = {k: v.detach().clone() for k, v in run.actor.state_dict().items()}
         self.pretrain_info = {
             "pretrain_env_steps": int(steps),
-            "pretrain_wall_time_s": round(time.perf_counter() - start, 3),
+            "pretrain_wall_time_s": round(earlier + time.perf_counter() - start, 3),
         }
         if self.pretrain_cache:
             atomic_write_bytes(path, encode({"policy": self.universal, "info": self.pretrain_info}))
@@ -170,6 +275,8 @@ class PretrainedRestart(LifelongMethod):
             self._load_or_train()
             run.state.env_steps += self.pretrain_info["pretrain_env_steps"]
         assert self.universal is not None
+        if period > 0:  # the first period's checkpoint holds the universal policy
+            (run.run_dir / PRETRAIN_FILE).unlink(missing_ok=True)
         run.actor.load_state_dict(self.universal)
         run.actor.zero_grad(set_to_none=True)  # no gradient of pre-training may leak in
         run.optimizer.state.clear()

@@ -18,18 +18,16 @@ from __future__ import annotations
 
 import logging
 import os
-import random
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-import torch
 from torchrl.record.loggers.tensorboard import TensorboardLogger
 
 from llirl.errors import DamagedFileError, NoIntactCheckpointError
 from llirl.rundir import (
     LOGS_DIR,
+    PRETRAIN_FILE,
     atomic_write_bytes,
     checkpoint_age,
     checkpoint_name,
@@ -45,38 +43,6 @@ log = logging.getLogger(__name__)
 CHECKPOINT_FORMAT = 2
 #: Checkpoints kept by default (``checkpoint.keep``): the newest and the one before it.
 DEFAULT_KEEP = 2
-
-
-def global_rng_state() -> dict[str, Any]:
-    """The states of Python's, NumPy's and torch's global generators, as tensors and plain values
-    (no NumPy arrays or tuples: a checkpoint is read with ``weights_only=True``)."""
-    version, internal, gauss_next = random.getstate()
-    numpy = np.random.get_state(legacy=False)
-    assert isinstance(numpy, dict)
-    return {
-        "python": {"version": version, "internal": list(internal), "gauss_next": gauss_next},
-        "numpy": {
-            "bit_generator": numpy["bit_generator"],
-            "key": torch.from_numpy(numpy["state"]["key"].astype(np.int64)),
-            "pos": int(numpy["state"]["pos"]),
-            "has_gauss": int(numpy["has_gauss"]),
-            "gauss": float(numpy["gauss"]),
-        },
-        "torch": torch.get_rng_state(),
-    }
-
-
-def set_global_rng_state(state: dict[str, Any]) -> None:
-    """Restores what :func:`global_rng_state` returned."""
-    py, npy = state["python"], state["numpy"]
-    random.setstate((py["version"], tuple(py["internal"]), py["gauss_next"]))
-    np.random.set_state({
-        "bit_generator": npy["bit_generator"],
-        "state": {"key": npy["key"].numpy().astype(np.uint32), "pos": npy["pos"]},
-        "has_gauss": npy["has_gauss"],
-        "gauss": npy["gauss"],
-    })  # fmt: skip
-    torch.set_rng_state(state["torch"])
 
 
 def checkpoint_paths(run_dir: Path) -> list[Path]:
@@ -203,11 +169,18 @@ def set_aside(paths: list[Path]) -> list[Path]:
     return moved
 
 
-def discard_checkpoints(run_dir: Path) -> None:
+def discard_checkpoints(run_dir: Path, *, keep_pretraining: bool = False) -> None:
     """Deletes the checkpoints of ``run_dir``: a run started over (``resume=false``) must not
-    resume, later, from the state of the run it replaced."""
+    resume, later, from the state of the run it replaced.
+
+    Keyword Args:
+        keep_pretraining: keep the pre-training's progress (:data:`~llirl.rundir.PRETRAIN_FILE`):
+            a resumed run interrupted before its first period ended continues it.
+    """
     for path in checkpoint_paths(run_dir):
         path.unlink(missing_ok=True)
+    if not keep_pretraining:
+        (Path(run_dir) / PRETRAIN_FILE).unlink(missing_ok=True)
 
 
 def rewind_logs(logger: Any, run_dir: Path, first_unfinished_step: int) -> None:

@@ -41,14 +41,13 @@ from llirl.methods.base import LifelongMethod, RunInfo
 from llirl.periods.hooks import IterationRecorder
 from llirl.periods.state import LifelongState
 from llirl.rundir import CHECKPOINT_FILE, Status, Summary, hold_run_dir
+from llirl.seeding import global_rng_state, set_global_rng_state
 from llirl.trainer.checkpoint import (
     DEFAULT_KEEP,
     find_checkpoint,
-    global_rng_state,
     rewind_logs,
     save_checkpoint,
     set_aside,
-    set_global_rng_state,
 )
 from llirl.trainer.results import return_metrics, write_returns, write_summary, write_tasks
 from llirl.transforms.task_schedule import TaskSchedule
@@ -146,6 +145,7 @@ class LifelongRun:
 
         trainer.register_op("pre_steps_log", count)
         trainer.register_op("post_optim_complete_log", check)
+        trainer.register_op("post_steps", self.stop_if_asked)  # SIGINT stops pre-training too
         trainer.train()
         return steps[0]
 
