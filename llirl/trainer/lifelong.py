@@ -131,10 +131,14 @@ class LifelongRun:
         collector.total_frames = int(iterations) * collector.frames_per_batch
         trainer = self.factories.trainer(collector, optimizer)
         steps, iteration = [0], [0]
+        every = max(1, int(iterations) // 10)
 
         def count(batch: TensorDictBase) -> None:
             steps[0] += int(as_episodes(batch).get(MASK_KEY).sum())
             iteration[0] += 1
+            if iteration[0] % every == 0 or iteration[0] == iterations:  # the bar waits meanwhile
+                log.info("pre-training: %d of %d iterations done, %d env steps", iteration[0],
+                         iterations, steps[0])  # fmt: skip
 
         def check(optim_steps: int, average_losses: TensorDictBase | None) -> None:
             if average_losses is None:
