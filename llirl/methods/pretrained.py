@@ -137,10 +137,6 @@ class PretrainProgress:
         self._saved_at = time.monotonic()
         log.info("pre-training: %d of %d iterations done, %d env steps", done, total, env_steps)
 
-    def discard(self) -> None:
-        """Deletes the saved progress (once a period's checkpoint holds the result)."""
-        self.path.unlink(missing_ok=True)
-
 
 class PretrainedRestart(LifelongMethod):
     """Pre-trains (or loads) a universal policy; every period restarts from it.
