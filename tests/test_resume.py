@@ -16,6 +16,8 @@ import torch
 
 from llirl.errors import NumericalError
 from llirl.methods.registry import METHODS
+from llirl.rundir import PRETRAIN_FILE
+from llirl.storage import read_verified
 from llirl.trainer import build_run
 from llirl.trainer.checkpoint import load_checkpoint
 from tests.conftest import ROOT, compose_config
@@ -131,6 +133,36 @@ def test_sigint_stops_cleanly_and_resume_completes(tmp_path):
     done = finish(run, "method=ca")
     assert done.returncode == 0, done.stderr
     assert json.loads((run / "summary.json").read_text())["status"] == "complete"
+
+
+#: MAML with a meta-training long enough to be stopped in, saving after every meta-iteration.
+META = ["method=maml", "method.meta_batch=4", "method.pretrain_iterations=40",
+        "method.pretrain_checkpoint_s=0", "method.pretrain_cache=false"]  # fmt: skip
+
+
+@pytest.mark.slow
+def test_sigint_during_meta_training_saves_it_and_resume_continues_it(tmp_path):
+    ref = tmp_path / "ref"
+    assert start(ref, *META).wait(timeout=300) == 0
+    run = tmp_path / "run"
+    proc = start(run, *META)
+    wait_for(lambda: (run / PRETRAIN_FILE).exists(), proc)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["status"] == "interrupted" and summary["periods_done"] == 0
+    done_before = read_verified(run / PRETRAIN_FILE)["iteration"]
+    assert 1 <= done_before < 40
+    done = finish(run, *META, "method.pretrain_checkpoint_s=30")  # may differ on resume
+    assert done.returncode == 0, done.stderr
+    log = (run / "lifelong.log").read_text()
+    assert f"continuing the pre-training after iteration {done_before}" in log
+    a, sa = comparable(ref)
+    b, sb = comparable(run)
+    sa.pop("pretrain_wall_time_s"), sb.pop("pretrain_wall_time_s")
+    assert np.array_equal(a, b) and sa == sb
+    assert not (run / PRETRAIN_FILE).exists()
 
 
 def test_resume_of_a_finished_run_changes_nothing(tmp_path):
