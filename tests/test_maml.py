@@ -14,7 +14,7 @@ from llirl.envs import NavigationEnv
 from llirl.errors import RunInterrupted
 from llirl.objectives import ReinforceLoss
 from llirl.rundir import PRETRAIN_FILE
-from llirl.storage import read_verified
+from llirl.storage import encode, read_verified
 from llirl.trainer import build_run
 from tests.conftest import TINY, compose_config, returns_before_and_after_pretraining
 
@@ -134,7 +134,7 @@ def test_meta_training_stopped_midway_continues_bit_identically(tmp_path, caplog
     assert not path.exists()
 
 
-@pytest.mark.parametrize("damage", ["other settings", "torn"])
+@pytest.mark.parametrize("damage", ["other settings", "torn", "wrong shapes"])
 def test_meta_training_progress_of_other_settings_or_damaged_is_passed_over(
     tmp_path, caplog, damage
 ):
@@ -145,6 +145,10 @@ def test_meta_training_progress_of_other_settings_or_damaged_is_passed_over(
     path = tmp_path / "run" / "run" / PRETRAIN_FILE
     if damage == "torn":
         path.write_bytes(path.read_bytes()[:-10])
+    if damage == "wrong shapes":  # this run's key and an actor that loads only in part
+        saved = read_verified(path)
+        saved["actor"]["log_std"] = torch.zeros(7)
+        path.write_bytes(encode(saved))
     run = _meta_trained(tmp_path / "run")
     with caplog.at_level(logging.WARNING):
         run.train()

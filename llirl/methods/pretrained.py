@@ -21,6 +21,7 @@ rather than starting it over.
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 import logging
@@ -87,26 +88,42 @@ class PretrainProgress:
 
     def restore(self) -> tuple[int, int]:
         """Loads the saved progress when there is one of this run; returns ``(iterations done,
-        env steps)``, ``(0, 0)`` when the pre-training starts from the beginning."""
+        env steps)``, ``(0, 0)`` when the pre-training starts from the beginning. A file that
+        cannot be applied whole leaves the actor, the optimiser and the generators as they were."""
         if not self.path.is_file():
             return 0, 0
+        actor = self.method.run.actor
+        before = self._state()
         try:
-            state = read_verified(self.path, map_location=self.method.run.actor.log_std.device)
+            state = read_verified(self.path, map_location=actor.log_std.device)
             if state.get("key") != self.key:
                 raise DamagedFileError(self.path, "it belongs to other settings or other code")
-            self.method.run.actor.load_state_dict(state["actor"])
-            self.optimizer.load_state_dict(state["optimizer"])
-            self.generator.set_state(state["generator"])
-            set_global_rng_state(state["global_rng"])
+            self._apply(state)
             done, steps = int(state["iteration"]), int(state["env_steps"])
             self.earlier_wall_s = float(state["wall_time_s"])
         except (DamagedFileError, KeyError, TypeError, AttributeError, RuntimeError) as exc:
+            self._apply(before)
             reason = exc.reason if isinstance(exc, DamagedFileError) else f"bad layout ({exc})"
             log.warning("pre-training progress %s is not used: %s; pre-training from the start",
                         self.path, reason)  # fmt: skip
             return 0, 0
         log.info("continuing the pre-training after iteration %d (%s)", done, self.path)
         return done, steps
+
+    def _state(self) -> dict[str, Any]:
+        """What the next iteration reads: the actor, the optimiser and the random streams."""
+        return {
+            "actor": {k: v.clone() for k, v in self.method.run.actor.state_dict().items()},
+            "optimizer": copy.deepcopy(self.optimizer.state_dict()),
+            "generator": self.generator.get_state(),
+            "global_rng": global_rng_state(),
+        }
+
+    def _apply(self, state: dict[str, Any]) -> None:
+        self.method.run.actor.load_state_dict(state["actor"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.generator.set_state(state["generator"])
+        set_global_rng_state(state["global_rng"])
 
     def iteration_done(self, done: int, total: int, env_steps: int) -> None:
         """Called after each iteration: saves when due, then stops the run if it was asked to.
@@ -127,10 +144,7 @@ class PretrainProgress:
             "key": self.key,
             "iteration": done,
             "env_steps": env_steps,
-            "actor": self.method.run.actor.state_dict(),
-            "optimizer": self.optimizer.state_dict(),
-            "generator": self.generator.get_state(),
-            "global_rng": global_rng_state(),
+            **self._state(),
             "wall_time_s": self.earlier_wall_s + time.monotonic() - self._started_at,
         }
         atomic_write_bytes(self.path, encode(state))
