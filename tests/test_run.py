@@ -178,3 +178,37 @@ def test_failed_run_never_says_complete(tmp_path, monkeypatch):
         run.train()
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["status"] == "failed" and "injected" in summary["error"]
+
+
+def test_heap_frozen_during_training_only(tmp_path):
+    """The objects alive when training starts are out of the full collections while it runs
+    (they cost about 200 ms a collection), and collectable again afterwards."""
+    import gc
+
+    assert gc.get_freeze_count() == 0
+    counts: list[int] = []
+    run = build_run(compose_config(*TINY, "method=ca"), tmp_path)
+    run.train(on_iteration=lambda _: counts.append(gc.get_freeze_count()))
+    assert counts and min(counts) > 10_000  # the libraries and the run itself
+    assert gc.get_freeze_count() == 0
+
+
+def test_heap_frozen_by_the_caller_is_left_alone():
+    import gc
+
+    from llirl.trainer.lifelong import frozen_heap
+
+    gc.freeze()
+    try:
+        before = gc.get_freeze_count()
+        with frozen_heap():
+            assert gc.get_freeze_count() == before
+        assert gc.get_freeze_count() == before
+    finally:
+        gc.unfreeze()
+    gc.disable()
+    try:
+        with frozen_heap():
+            assert gc.get_freeze_count() == 0
+    finally:
+        gc.enable()

@@ -19,9 +19,11 @@ registered once, when the run is built.
 
 from __future__ import annotations
 
+import gc
 import logging
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -53,6 +55,28 @@ from llirl.trainer.results import return_metrics, write_returns, write_summary, 
 from llirl.transforms.task_schedule import TaskSchedule
 
 log = logging.getLogger(__name__)
+
+
+@contextmanager
+def frozen_heap() -> Iterator[None]:
+    """Keeps the objects alive on entry (the imported libraries, the run itself: about 420,000
+    in a navigation run) out of the garbage collector's full collections until exit.
+
+    A full collection walks every tracked object; with torch, torchrl and Hydra loaded that took
+    about 200 ms, now and then in the middle of a period's inference or a policy iteration
+    (the bench's slowest period was one). Frozen, it walks only what the run made since.
+    Nothing is computed differently. On exit the objects are unfrozen, so a process that runs
+    many runs (a Hydra multirun on the basic launcher, a test session) still collects each
+    one's garbage. A process that froze its heap itself is left as it is.
+    """
+    if gc.get_freeze_count() or not gc.isenabled():
+        yield
+        return
+    gc.freeze()  # no collection first: what is garbage now is collected after the run
+    try:
+        yield
+    finally:
+        gc.unfreeze()
 
 
 @dataclass(frozen=True)
@@ -299,7 +323,7 @@ class LifelongRun:
                 disk are unchanged and ``summary.json`` says ``"failed"``.
             Whatever else stops the run; ``summary.json`` then says ``"failed"``.
         """
-        with hold_run_dir(self.run_dir):
+        with hold_run_dir(self.run_dir), frozen_heap():
             return self._train(on_iteration)
 
     def _train(self, on_iteration: Callable[[dict[str, float]], None] | None) -> Summary:
