@@ -67,7 +67,8 @@ def frozen_heap() -> Iterator[None]:
     (the bench's slowest period was one). Frozen, it walks only what the run made since.
     Nothing is computed differently. On exit the objects are unfrozen, so a process that runs
     many runs (a Hydra multirun on the basic launcher, a test session) still collects each
-    one's garbage. A process that froze its heap itself is left as it is.
+    one's garbage. A process that froze its heap itself, or turned the collector off, is left
+    as it is.
     """
     if gc.get_freeze_count() or not gc.isenabled():
         yield
