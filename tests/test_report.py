@@ -368,13 +368,15 @@ def test_the_protocol_falls_back_to_the_configuration(tmp_path):
 
 
 def test_settings_that_do_not_change_results_do_not_split_rows(tmp_path):
-    """Runs of one sweep made before and after ``checkpoint.keep`` existed are one row."""
+    """Runs of one sweep made before and after ``checkpoint.keep`` (and MAML's
+    ``pretrain_checkpoint_s``) existed are one row: every key a run may change on resume."""
     for seed in (0, 1):
-        path = make_run(tmp_path / "runs", f"ca_{seed}", seed=seed)
+        path = make_run(tmp_path / "runs", f"maml_{seed}", seed=seed, method="maml")
         if seed:
             config = OmegaConf.load(path / "config.yaml")
             config.checkpoint = {"keep": 2}
+            config.method.pretrain_checkpoint_s = 60
             OmegaConf.save(config, path / "config.yaml")
     out, _ = report(tmp_path)
     (row,) = read_csv(out / "table.csv")
-    assert row["seeds"] == "0;1"
+    assert row["seeds"] == "0;1" and row["method"] == "maml"

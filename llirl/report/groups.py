@@ -19,17 +19,19 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from llirl.config import RESUME_FREE_KEYS
 from llirl.report.paper import env_sort_key, method_sort_key
 from llirl.report.protocol import PROTOCOL_SETTINGS, Protocol, pooled_protocol, run_protocol
 from llirl.report.runs import Run
 
 log = logging.getLogger(__name__)
 
-#: Settings that do not change what a run computes (or that name the method or the environment,
-#: which the row and column already say); a key matches itself and everything below it.
+#: Settings that do not change what a run computes (those a run may change on resume, and the
+#: rest below), or that name the method or the environment, which the row and column already
+#: say; a key matches itself and everything below it.
 IGNORED_SETTINGS: tuple[str, ...] = (
-    "seed", "progress", "resume", "device", "threads", "logger", "env", "hydra", "method.name",
-    "method._target_", "method.pretrain_cache", "method.pretrain_cache_dir", "checkpoint",
+    *RESUME_FREE_KEYS, "seed", "device", "threads", "logger", "env", "hydra", "method.name",
+    "method._target_", "method.pretrain_cache", "method.pretrain_cache_dir",
 )  # fmt: skip
 
 #: Sizes taken from ``summary.json``, which records what the run did even when ``config.yaml``
