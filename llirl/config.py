@@ -151,6 +151,8 @@ def _validate_env(cfg: DictConfig) -> None:
     env = _get(cfg, "env")
     if "explore_episodes" in env:
         check_range(cfg, "env.explore_episodes", lambda v: v >= 1, ">= 1", integer=True)
+    if _get(cfg, "env.model", None) is not None:
+        _check_choice(cfg, "env.model", tuple(c for c in CHOICES["model"] if c is not None))
     if _get(cfg, "env.explore", None) is not None:
         _check_choice(cfg, "env.explore", EXPLORE_MODES)
     if _get(cfg, "env.noise_dof", None) is not None:
@@ -265,7 +267,9 @@ def resolve_num_periods(cfg: DictConfig, file_rows: int | None) -> int:
 #: The config groups whose option names are checked before Hydra composes (``experiment``: the
 #: presets of ``conf/experiment/``, chosen with ``+experiment=<name>``; ``method/mixture``:
 #: LLIRL's environment-model families).
-CHOICE_GROUPS = ("env", "method", "method/mixture", "learner", "logger", "experiment")
+CHOICE_GROUPS = (
+    "env", "method", "method/mixture", "learner", "logger", "schedule", "experiment",
+)  # fmt: skip
 #: Folders of a group that are groups of their own, not options (``method/mixture/``).
 NESTED_GROUPS = {"method": ("mixture",)}
 #: The environment-model settings that were keys of ``method`` and are now the

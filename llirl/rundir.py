@@ -51,6 +51,13 @@ EVAL_INFO_FILE = "eval.json"
 #: The loggers' directory (CSV scalars, TensorBoard events) inside the run directory.
 LOGS_DIR = "logs"
 
+#: The files a run writes as it goes, besides its checkpoints, configuration and logs: a run
+#: started over in a directory removes the ones an earlier run left there
+#: (:meth:`~llirl.trainer.lifelong.LifelongRun.start_over`), so that no file mixes two runs.
+RUN_FILES: tuple[str, ...] = (
+    SUMMARY_FILE, RETURNS_FILE, CLUSTERS_FILE, TASKS_FILE, LABELS_FILE, EVAL_FILE, EVAL_INFO_FILE,
+)  # fmt: skip
+
 #: ``summary.json``'s ``status``: only ``"complete"`` means every period is finished.
 Status = Literal["running", "complete", "incomplete", "interrupted", "failed"]
 STATUSES: tuple[str, ...] = ("running", "complete", "incomplete", "interrupted", "failed")
@@ -309,6 +316,7 @@ __all__ = [
     "REQUIRED_KEYS",
     "RETURNS_FILE",
     "RETURN_KEYS",
+    "RUN_FILES",
     "STATUSES",
     "SUMMARY_FILE",
     "TASKS_FILE",

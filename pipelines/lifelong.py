@@ -35,9 +35,15 @@ from tqdm.auto import tqdm
 
 from llirl.config import check_group_choices, differing_keys
 from llirl.errors import CheckpointWriteError, ConfigError, NoIntactCheckpointError, RunInterrupted
-from llirl.rundir import CONFIG_FILE, SUMMARY_FILE, RunDirInUse, atomic_write_bytes, hold_run_dir
+from llirl.rundir import (
+    CONFIG_FILE,
+    PRETRAIN_FILE,
+    SUMMARY_FILE,
+    RunDirInUse,
+    atomic_write_bytes,
+    hold_run_dir,
+)
 from llirl.trainer import LifelongRun, build_run
-from llirl.trainer.checkpoint import discard_checkpoints
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 
@@ -63,10 +69,11 @@ def _is_complete(summary_path: Path) -> bool:
 def _prepare(cfg: DictConfig, run_dir: Path) -> LifelongRun | None:
     """Builds the run, or resumes it; ``None`` when a resumed run is already complete.
 
-    A run started afresh (no ``resume``, or nothing to resume) deletes the checkpoints it finds,
-    so that it can never be resumed, later, from the state of the run it replaces; a resumed run
-    with no period finished keeps the pre-training's progress (MAML's meta-training) and
-    continues it.
+    A run started afresh (no ``resume``, or nothing to resume) removes what a run before it left
+    in the directory (:meth:`~llirl.trainer.LifelongRun.start_over`: checkpoints, run files,
+    logged steps), so that it is never resumed, later, from the state of the run it replaces and
+    no file mixes the two; a resumed run with no period finished keeps the pre-training's
+    progress (MAML's meta-training) and continues it.
     """
     saved_path = run_dir / CONFIG_FILE
     if cfg.get("resume") and saved_path.is_file():
@@ -85,7 +92,11 @@ def _prepare(cfg: DictConfig, run_dir: Path) -> LifelongRun | None:
     if cfg.get("resume") and run.resume():
         print(f"resuming {run_dir} after period {run.state.periods_done}", file=sys.stderr)
     else:
-        discard_checkpoints(run_dir, keep_pretraining=bool(cfg.get("resume")))
+        if cfg.get("resume") and (run_dir / PRETRAIN_FILE).is_file():
+            print(f"no period of {run_dir} finished; continuing its pre-training", file=sys.stderr)
+        elif cfg.get("resume"):
+            print(f"nothing to resume in {run_dir}; starting the run", file=sys.stderr)
+        run.start_over(keep_pretraining=bool(cfg.get("resume")))
         atomic_write_bytes(saved_path, OmegaConf.to_yaml(cfg).encode())
     run.resume_command = _resume_command(run_dir)
     return run

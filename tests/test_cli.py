@@ -42,6 +42,9 @@ def test_unknown_names_list_the_valid_ones(tmp_path):
     assert proc.returncode != 0 and "ca" in proc.stderr and "nope" in proc.stderr
     proc = lifelong("env=navigation/maze", f"hydra.run.dir={tmp_path}")
     assert proc.returncode != 0 and "navigation/goal" in proc.stderr
+    proc = lifelong("schedule=iidd", f"hydra.run.dir={tmp_path}")
+    assert proc.returncode == 2 and "schedule: unknown option 'iidd'" in proc.stderr
+    assert "recurring" in proc.stderr
     assert not (tmp_path / "summary.json").exists()
 
 

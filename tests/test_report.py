@@ -17,7 +17,7 @@ from omegaconf import OmegaConf
 
 from llirl.errors import ConfigError
 from llirl.report import ReportSettings, build_report
-from llirl.report.groups import RunGroup
+from llirl.report.groups import MAX_SLUG, RunGroup, slug
 from llirl.report.protocol import PROTOCOL_COLUMNS, Protocol, pooled_protocol, run_protocol
 from llirl.report.runs import load_run
 from llirl.report.stats import bootstrap_band, generator, iterations_to_threshold
@@ -45,8 +45,10 @@ def make_run(
     method_settings: dict[str, Any] | None = None,
     episodes: int = 4,
     labels: list[int] | None = None,
+    config_name: str | None = None,
 ) -> Path:
-    """A run directory as ``pipelines.lifelong`` writes it (the contract of llirl.rundir)."""
+    """A run directory as ``pipelines.lifelong`` writes it (the contract of llirl.rundir);
+    ``config_name``: the method config's name (``method=llirl_trunk``), ``method`` by default."""
     run_dir = root / name
     run_dir.mkdir(parents=True)
     np.save(run_dir / "returns.npy", returns)
@@ -65,7 +67,7 @@ def make_run(
     (run_dir / "summary.json").write_text(json.dumps(summary))
     config = {
         "env": {"name": env, "horizon": 100},
-        "method": {"name": method, **(method_settings or {})},
+        "method": {"name": config_name or method, **(method_settings or {})},
         "seed": seed,
         "schedule": {"num_periods": None, "tasks_file": None},
         "train": {"iterations": returns.shape[1], "episodes": episodes},
@@ -148,6 +150,62 @@ def test_cluster_table_counts_and_labels_variants_by_setting(tmp_path):
     assert rows["ca"]["num_clusters"] == "1.0"
     assert rows["llirl (zeta=2)"]["paper_num_clusters"] == "6"
     assert row_of(built.clusters, "llirl (zeta=0.5)")[2:6] == ["4 x 3 x 4", "2", "0, 1", "4 (3, 5)"]
+
+
+def test_a_variant_config_is_a_row_named_after_it_and_its_files_are_named_short(tmp_path):
+    runs = tmp_path / "runs"
+    base = {
+        "zeta": 1.0,
+        "shared": [],
+        "likelihood": "ess",
+        "explore": None,
+        "mixture": {"_target_": "llirl.mixture.EnvModelMixture", "noise_dof": 4},
+    }
+    variant = base | {
+        "shared": ["trunk", "log_std"],
+        "likelihood": "episode",
+        "explore": "uniform",
+        "graft": [],
+        "start": "compare",
+        "mixture": {
+            "_target_": "llirl.mixture.MLPEnvMixture",
+            "noise_dof": None,
+            "hidden": [64, 64],
+            "model_lr": 0.001,
+            "em_steps": 5,
+        },
+    }
+    for seed in (0, 1):
+        for name, settings in (("llirl", base), ("llirl_trunk", variant)):
+            make_run(
+                runs,
+                f"{name}_s{seed}",
+                method="llirl",
+                config_name=name,
+                seed=seed,
+                num_clusters=2,
+                assignments=[1, 2, 1, 2],
+                method_settings=settings,
+            )
+    make_run(
+        runs,
+        "zeta2_s0",
+        method="llirl",
+        num_clusters=3,
+        assignments=[1, 2, 3, 2],
+        method_settings=base | {"zeta": 2.0},
+    )
+    out, _ = report(tmp_path)
+    rows = {r["method"] for r in read_csv(out / "clusters.csv")}
+    assert rows == {"llirl (zeta=1)", "llirl (zeta=2)", "llirl_trunk"}
+    assert max(len(p.name) for p in out.iterdir()) < 140
+
+
+def test_a_long_slug_is_cut_and_stays_unique():
+    first, second = "llirl (" + "x=1, " * 60 + "y=1)", "llirl (" + "x=1, " * 60 + "y=2)"
+    assert len(slug(first)) <= MAX_SLUG and len(slug(second)) <= MAX_SLUG
+    assert slug(first) != slug(second)
+    assert slug("llirl (zeta=0.5)") == "llirl_zeta=0.5"
 
 
 def test_bootstrap_bands_are_reproducible_with_a_seed():

@@ -175,6 +175,29 @@ def test_resume_of_a_finished_run_changes_nothing(tmp_path):
     assert {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()} == before
 
 
+def test_a_run_started_over_in_a_used_directory_keeps_nothing_of_the_one_before(tmp_path):
+    run = tmp_path / "run"
+    assert start(run, "method=llirl", "schedule.num_periods=2").wait(timeout=300) == 0
+    again = start(run, "method=ca", "schedule.num_periods=1", "train.iterations=3")
+    _, err = again.communicate(timeout=300)
+    assert again.returncode == 0, err
+    assert not (run / "clusters.jsonl").exists()  # LLIRL's records went with its run
+    assert not list(run.glob("checkpoint.*.pt"))
+    rows = (run / "logs" / "scalars" / "train" / "return.csv").read_text().splitlines()
+    assert [int(r.split(",")[0]) for r in rows] == [0, 1, 2]
+    summary = json.loads((run / "summary.json").read_text())
+    assert (summary["method"], summary["num_periods"], summary["status"]) == ("ca", 1, "complete")
+    assert np.load(run / "returns.npy").shape == (1, 3)
+
+
+def test_resume_with_nothing_to_resume_says_so_and_starts(tmp_path):
+    run = tmp_path / "new"
+    done = finish(run, "method=ca", "schedule.num_periods=1", "train.iterations=2")
+    assert done.returncode == 0, done.stderr
+    assert f"nothing to resume in {run}" in done.stderr
+    assert json.loads((run / "summary.json").read_text())["status"] == "complete"
+
+
 def test_resume_with_another_config_is_refused(tmp_path):
     run = tmp_path / "run"
     proc = start(run, "method=ca", "schedule.num_periods=2")

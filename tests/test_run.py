@@ -130,6 +130,8 @@ BAD = [
     ("env=locomotion/ant_vel,env.velocity_range=[1.0]", "env.velocity_range"),
     ("env=locomotion/ant_vel,env.explore_episodes=0", "env.explore_episodes"),
     ("method=llirl,env.explore=greedy", "env.explore"),
+    ("method=llirl,env.model=g9", "env.model"),
+    ("method=llirl,env=locomotion/hopper_vel,env.model=g_2", "env.model"),
     ("method=llirl,env.noise_dof=0", "env.noise_dof"),
     ("method=llirl,env=navigation/puddle,env.prior_precision=-1", "env.prior_precision"),
     ("method=llirl,method.mixture.noise_dof=-1", "method.mixture.noise_dof"),

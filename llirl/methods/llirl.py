@@ -352,5 +352,9 @@ def _entries(setting: str, names: list[str], actor: torch.nn.Module) -> list[str
     try:
         check_entries(entries, actor, setting)
     except ValueError as exc:  # named as the setting is typed
-        raise ConfigError(f"method.{setting}", str(exc).removeprefix(f"{setting}: ")) from exc
+        message = str(exc).removeprefix(f"{setting}: ")
+        trunk = getattr(actor, "trunk", None)
+        if callable(trunk):
+            message += f", or 'trunk' (this actor's {list(trunk())})"
+        raise ConfigError(f"method.{setting}", message) from exc
     return entries

@@ -11,6 +11,7 @@ protocols: no statistic of the report can pool them.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 import re
@@ -146,13 +147,24 @@ def _short_key(key: str) -> str:
     return PROTOCOL_LABELS.get(key, key.removeprefix("method."))
 
 
+def config_name(run: Run) -> str:
+    """The name of the method config a run was made with (``method.name`` of its
+    ``config.yaml``: ``llirl_trunk``, a variant of ``llirl``), else its method's."""
+    method = (run.config or {}).get("method")
+    name = method.get("name") if isinstance(method, dict) else None
+    return str(name) if name else run.method
+
+
 def variant_label(run: Run, keys: Sequence[str]) -> str:
-    """``method (key=value, ...)`` over ``keys``, or the method's name when there are none."""
+    """``config (key=value, ...)`` over ``keys``, or the config's name when there are none: a
+    method's variant config (``method=llirl_trunk``) is a row named after it, not after the
+    dozen settings in which it differs from the method's defaults."""
+    name = config_name(run)
     if not keys:
-        return run.method
+        return name
     settings = run_settings(run)
     parts = [f"{_short_key(k)}={_format_value(settings.get(k))}" for k in keys]
-    return f"{run.method} ({', '.join(parts)})"
+    return f"{name} ({', '.join(parts)})"
 
 
 def group_runs(runs: Iterable[Run]) -> list[RunGroup]:
@@ -161,13 +173,13 @@ def group_runs(runs: Iterable[Run]) -> list[RunGroup]:
     Returns:
         The groups, ordered by environment then method as the paper's tables are.
     """
-    by_method: dict[str, list[Run]] = defaultdict(list)
+    by_method: dict[tuple[str, str], list[Run]] = defaultdict(list)
     for run in runs:
-        by_method[run.method].append(run)
+        by_method[(run.method, config_name(run))].append(run)
     # The protocol is part of the key: runs of different protocols are never one row. (Within
     # an environment they differ in a setting, so their labels differ too.)
     cells: dict[tuple[str, str, str, Protocol], list[Run]] = defaultdict(list)
-    for method, method_runs in by_method.items():
+    for (method, _), method_runs in by_method.items():
         keys = _varying_keys(method_runs)
         for run in method_runs:
             cells[(run.env, method, variant_label(run, keys), run_protocol(run))].append(run)
@@ -196,9 +208,19 @@ def ordered_envs(groups: Iterable[RunGroup]) -> list[str]:
     return sorted({g.env for g in groups}, key=env_sort_key)
 
 
+#: The longest :func:`slug`: file names stay well under the 255 bytes file systems allow,
+#: with a prefix and a suffix around it.
+MAX_SLUG = 96
+
+
 def slug(text: str) -> str:
-    """A file-name-safe form of a label or an environment name."""
-    return re.sub(r"[^A-Za-z0-9.=-]+", "_", text).strip("_")
+    """A file-name-safe form of a label or an environment name; a long one (a row that differs
+    in many settings) is cut and ends in a hash of the whole text, so it stays unique."""
+    out = re.sub(r"[^A-Za-z0-9.=-]+", "_", text).strip("_")
+    if len(out) <= MAX_SLUG:
+        return out
+    digest = hashlib.sha1(text.encode()).hexdigest()[:10]
+    return f"{out[: MAX_SLUG - 11].rstrip('_')}_{digest}"
 
 
 def run_names(groups: Iterable[RunGroup]) -> dict[str, tuple[RunGroup, Run]]:

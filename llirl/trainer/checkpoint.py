@@ -28,6 +28,7 @@ from llirl.errors import DamagedFileError, NoIntactCheckpointError
 from llirl.rundir import (
     LOGS_DIR,
     PRETRAIN_FILE,
+    RUN_FILES,
     atomic_write_bytes,
     checkpoint_age,
     checkpoint_name,
@@ -181,6 +182,18 @@ def discard_checkpoints(run_dir: Path, *, keep_pretraining: bool = False) -> Non
         path.unlink(missing_ok=True)
     if not keep_pretraining:
         (Path(run_dir) / PRETRAIN_FILE).unlink(missing_ok=True)
+
+
+def clear_run_dir(run_dir: Path, logger: Any, *, keep_pretraining: bool = False) -> None:
+    """Removes what an earlier run left in ``run_dir`` before a run starts over there: its
+    checkpoints (:func:`discard_checkpoints`), its run files (:data:`~llirl.rundir.RUN_FILES`:
+    summary, returns, cluster records, evaluation, ...) and its logged steps
+    (:func:`rewind_logs` to step 0). Other files (``*.damaged``, the user's own) stay.
+    """
+    discard_checkpoints(run_dir, keep_pretraining=keep_pretraining)
+    for name in RUN_FILES:
+        (Path(run_dir) / name).unlink(missing_ok=True)
+    rewind_logs(logger, run_dir, 0)
 
 
 def rewind_logs(logger: Any, run_dir: Path, first_unfinished_step: int) -> None:

@@ -46,6 +46,7 @@ from llirl.rundir import CHECKPOINT_FILE, Status, Summary, hold_run_dir
 from llirl.seeding import global_rng_state, set_global_rng_state
 from llirl.trainer.checkpoint import (
     DEFAULT_KEEP,
+    clear_run_dir,
     find_checkpoint,
     rewind_logs,
     save_checkpoint,
@@ -278,6 +279,19 @@ class LifelongRun:
                 )  # fmt: skip
             rewind_logs(self.logger, self.run_dir, self.state.periods_done * self.state.iterations)
         return True
+
+    def start_over(self, *, keep_pretraining: bool = False) -> None:
+        """Starts the run from its first period in a directory an earlier run may have used:
+        that run's checkpoints, run files and logged steps are removed
+        (:func:`~llirl.trainer.checkpoint.clear_run_dir`), so that a later ``resume()`` cannot
+        continue the run this one replaces, and no file mixes the two.
+
+        Keyword Args:
+            keep_pretraining: keep the pre-training's progress (MAML's meta-training), which a
+                resumed run with no finished period continues.
+        """
+        with hold_run_dir(self.run_dir):
+            clear_run_dir(self.run_dir, self.logger, keep_pretraining=keep_pretraining)
 
     def request_stop(self) -> None:
         """Asks the run to stop after the current iteration (what SIGINT and SIGTERM do)."""
