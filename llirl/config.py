@@ -18,6 +18,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from llirl.choices import CHOICES, EXPLORE_MODES, RANGES, SCHEDULE_KINDS, SCHEDULE_ORDERS
 from llirl.errors import ConfigError
+from llirl.rundir import RESUME_FREE_KEYS
 from llirl.schema import MIXTURE_SCHEMAS
 
 #: The paper's number of periods, used when neither ``schedule.num_periods`` nor a tasks file
@@ -335,13 +336,6 @@ def _check_moved(key: str, value: str) -> None:
             f"is a setting of the {family} environment models now: "
             f"method/mixture={family} method.mixture.{new}={value}",
         )
-
-
-#: Keys (a top-level group, or one dotted key) that may differ between a run and its
-#: resumption: none changes what the run computes (``checkpoint``: how many checkpoints are
-#: kept; ``method.pretrain_checkpoint_s``: how often MAML saves its meta-training's progress;
-#: runs saved before either existed lack it).
-RESUME_FREE_KEYS = ("resume", "progress", "checkpoint", "method.pretrain_checkpoint_s")
 
 
 def differing_keys(saved: DictConfig, current: DictConfig) -> list[str]:

@@ -58,6 +58,14 @@ RUN_FILES: tuple[str, ...] = (
     SUMMARY_FILE, RETURNS_FILE, CLUSTERS_FILE, TASKS_FILE, LABELS_FILE, EVAL_FILE, EVAL_INFO_FILE,
 )  # fmt: skip
 
+#: Keys of ``config.yaml`` (a top-level group, or one dotted key) that may differ between a run
+#: and its resumption: none changes what the run computes (``checkpoint``: how many checkpoints
+#: are kept; ``method.pretrain_checkpoint_s``: how often MAML saves its meta-training's progress;
+#: runs saved before either existed lack it). The report does not compare them either.
+RESUME_FREE_KEYS: tuple[str, ...] = (
+    "resume", "progress", "checkpoint", "method.pretrain_checkpoint_s",
+)  # fmt: skip
+
 #: ``summary.json``'s ``status``: only ``"complete"`` means every period is finished.
 Status = Literal["running", "complete", "incomplete", "interrupted", "failed"]
 STATUSES: tuple[str, ...] = ("running", "complete", "incomplete", "interrupted", "failed")
@@ -314,6 +322,7 @@ __all__ = [
     "LOCK_FILE",
     "LOGS_DIR",
     "REQUIRED_KEYS",
+    "RESUME_FREE_KEYS",
     "RETURNS_FILE",
     "RETURN_KEYS",
     "RUN_FILES",
