@@ -190,6 +190,15 @@ def test_a_run_started_over_in_a_used_directory_keeps_nothing_of_the_one_before(
     assert np.load(run / "returns.npy").shape == (1, 3)
 
 
+def test_a_run_built_from_python_in_a_used_directory_starts_over_too(tmp_path):
+    tiny = ["schedule.num_periods=2", "train.iterations=2", "train.episodes=4", "method=llirl"]
+    build_run(compose_config(*tiny), tmp_path).train()
+    again = build_run(compose_config(*tiny[1:], "schedule.num_periods=1"), tmp_path)
+    assert again.train()["status"] == "complete"  # neither resume() nor start_over() called
+    assert len((tmp_path / "clusters.jsonl").read_text().splitlines()) == 1
+    assert not (tmp_path / "checkpoint.1.pt").exists()
+
+
 def test_resume_with_nothing_to_resume_says_so_and_starts(tmp_path):
     run = tmp_path / "new"
     done = finish(run, "method=ca", "schedule.num_periods=1", "train.iterations=2")

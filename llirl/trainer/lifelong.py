@@ -134,6 +134,9 @@ class LifelongRun:
     checkpoint_keep: int = DEFAULT_KEEP
     _stop_requested: bool = False
     _started_at: float = field(default=0.0, repr=False)
+    #: Whether ``run_dir`` holds this run's state only (:meth:`resume` or :meth:`start_over`
+    #: ran); :meth:`train` starts over first otherwise.
+    _dir_ready: bool = field(default=False, repr=False)
 
     @property
     def base_env(self) -> BatchedTaskEnv:
@@ -263,12 +266,16 @@ class LifelongRun:
         those of any period redone) are dropped first (CSV files are cut; TensorBoard is told to
         purge every event from that step on).
 
+        With nothing to resume, what an earlier run left is removed as :meth:`start_over` does,
+        the pre-training's progress (MAML's meta-training) kept, which :meth:`train` continues.
+
         Raises:
             NoIntactCheckpointError: there are checkpoints, but none can be read.
         """
         with hold_run_dir(self.run_dir):
             found = find_checkpoint(self.run_dir)
             if found is None:
+                self.start_over(keep_pretraining=True)
                 return False
             self.load_state_dict(found.state)
             if found.skipped:
@@ -278,6 +285,7 @@ class LifelongRun:
                     self.state.periods_done, ", ".join(str(p) for p in moved) or "none",
                 )  # fmt: skip
             rewind_logs(self.logger, self.run_dir, self.state.periods_done * self.state.iterations)
+        self._dir_ready = True
         return True
 
     def start_over(self, *, keep_pretraining: bool = False) -> None:
@@ -292,6 +300,7 @@ class LifelongRun:
         """
         with hold_run_dir(self.run_dir):
             clear_run_dir(self.run_dir, self.logger, keep_pretraining=keep_pretraining)
+        self._dir_ready = True
 
     def request_stop(self) -> None:
         """Asks the run to stop after the current iteration (what SIGINT and SIGTERM do)."""
@@ -325,7 +334,9 @@ class LifelongRun:
         After every period the run files and a checkpoint are written atomically (the
         ``persist`` phase, :class:`RunPersister`), so a run killed at any moment can be resumed
         (:meth:`resume`) from its last finished period. The run directory's lock is held
-        throughout (:func:`~llirl.rundir.hold_run_dir`): one writer at a time.
+        throughout (:func:`~llirl.rundir.hold_run_dir`): one writer at a time. A run neither
+        resumed nor started over (:meth:`start_over`) starts over first, so that what an earlier
+        run left in ``run_dir`` never mixes with its files.
 
         Args:
             on_iteration: called with each iteration's metrics (a progress bar, say).
@@ -344,6 +355,10 @@ class LifelongRun:
     def _train(self, on_iteration: Callable[[dict[str, float]], None] | None) -> Summary:
         if self.state.complete:
             return self.write_files("complete")
+        if not self._dir_ready and self.state.periods_done == 0:
+            # neither resumed nor started over: a fresh run, which continues the pre-training's
+            # progress if it is this run's (it is keyed by the settings; another's is ignored)
+            self.start_over(keep_pretraining=True)
         self.recorder.on_record = on_iteration
         self._started_at = time.perf_counter() - self.wall_time_s
         self._stop_requested = False
