@@ -89,14 +89,16 @@ def _prepare(cfg: DictConfig, run_dir: Path) -> LifelongRun | None:
             print(f"{run_dir} is already complete; nothing to do")
             return None
     run = build_run(cfg, run_dir)
-    if cfg.get("resume") and run.resume():
+    resumed = bool(cfg.get("resume")) and run.resume()  # with nothing to resume, starts over
+    if resumed:
         print(f"resuming {run_dir} after period {run.state.periods_done}", file=sys.stderr)
+    elif not cfg.get("resume"):
+        run.start_over()
+    elif (run_dir / PRETRAIN_FILE).is_file():  # kept by resume()
+        print(f"no period of {run_dir} finished; continuing its pre-training", file=sys.stderr)
     else:
-        if cfg.get("resume") and (run_dir / PRETRAIN_FILE).is_file():
-            print(f"no period of {run_dir} finished; continuing its pre-training", file=sys.stderr)
-        elif cfg.get("resume"):
-            print(f"nothing to resume in {run_dir}; starting the run", file=sys.stderr)
-        run.start_over(keep_pretraining=bool(cfg.get("resume")))
+        print(f"nothing to resume in {run_dir}; starting the run", file=sys.stderr)
+    if not resumed:
         atomic_write_bytes(saved_path, OmegaConf.to_yaml(cfg).encode())
     run.resume_command = _resume_command(run_dir)
     return run
