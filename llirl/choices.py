@@ -66,6 +66,7 @@ RANGES: dict[str, Range] = {
     "window": Range(lambda v: v >= 1, ">= 1", integer=True),
     "sigma": Range(lambda v: v > 0 and math.isfinite(v), "finite and > 0"),
     "min_sigma": Range(lambda v: v > 0 and math.isfinite(v), "finite and > 0"),
+    "resolution": Range(lambda v: v >= 0 and math.isfinite(v), "finite and >= 0"),
     "num_features": Range(lambda v: v >= 0, ">= 0", integer=True),
     "lengthscale": Range(lambda v: v > 0 and math.isfinite(v), "finite and > 0", nullable=True),
     "prior_precision": Range(lambda v: v > 0 and math.isfinite(v), "finite and > 0", nullable=True),

@@ -136,6 +136,7 @@ class LLIRLSchema:
     hard_counts: bool = MISSING
     window: int = MISSING
     model: Optional[str] = MISSING  # noqa: UP045
+    state_change: bool = MISSING
     explore_episodes: Optional[int] = MISSING  # noqa: UP045
     explore: Optional[str] = MISSING  # noqa: UP045
     new_policy_init: str = MISSING
@@ -156,6 +157,7 @@ class ConjugateMixtureSchema:
     prior_precision: Optional[float] = MISSING  # noqa: UP045
     min_sigma: float = MISSING
     noise_dof: Optional[float] = MISSING  # noqa: UP045
+    resolution: float = MISSING
 
 
 @dataclass

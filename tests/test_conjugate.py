@@ -16,7 +16,7 @@ from llirl.mixture.conjugate import LENGTHSCALES, PRIOR_PRECISIONS
 def _linear_mixture(**kwargs) -> EnvModelMixture:
     """Features [1, x] only, raw units, Gaussian noise: small enough to check by hand."""
     kwargs = {"num_features": 0, "normalise": False, "lengthscale": 1.0, "noise_dof": None,
-              "prior_precision": 0.5, "min_sigma": 0.3, **kwargs}  # fmt: skip
+              "prior_precision": 0.5, "min_sigma": 0.3, "resolution": 0.0, **kwargs}  # fmt: skip
     return EnvModelMixture(1, 1, **kwargs)
 
 
@@ -188,7 +188,7 @@ def _directed_episodes(layout: int, generator: torch.Generator, m: int = 16) -> 
         action = (0.1 * heading + 0.05 * torch.randn(m, 2, generator=generator)).clamp(-0.1, 0.1)
         moved, _, done, _ = navigation_step(position, action, goal, centres)
         xs.append(torch.cat([position, action], -1)[alive])
-        ys.append(moved[alive])
+        ys.append((moved - position)[alive])  # the change of state, as the windows give it
         eps.append(torch.arange(m)[alive])
         alive, position = alive & ~done, moved
     return torch.cat(xs), torch.cat(ys), torch.cat(eps)
@@ -210,10 +210,10 @@ def test_puddle_layouts_are_told_apart_when_the_explorer_meets_them(seed):
 
 
 def _mountain_car(power: float, steps: int, generator: torch.Generator) -> tuple:
-    """``(X, Y)`` for ``g2`` from ``steps`` uniform-action steps of gymnasium's
-    MountainCarContinuous dynamics (engine ``power``), restarted at the goal: a deterministic
-    env with a wall that zeroes the velocity and a clipped state, the non-smooth steps of a real
-    env."""
+    """``(X, Y)`` for ``g2`` (the change of state) from ``steps`` uniform-action steps of
+    gymnasium's MountainCarContinuous dynamics (engine ``power``), restarted at the goal: a
+    deterministic env with a wall that zeroes the velocity and a clipped state, the non-smooth
+    steps of a real env."""
     position = -0.6 + 0.2 * torch.rand((), generator=generator)
     velocity = torch.zeros(())
     xs, ys = [], []
@@ -226,7 +226,7 @@ def _mountain_car(power: float, steps: int, generator: torch.Generator) -> tuple
         if new_position <= -1.2 and new_velocity < 0:
             new_velocity = torch.zeros(())
         xs.append(torch.stack([position, velocity, action]))
-        ys.append(torch.stack([new_position, new_velocity]))
+        ys.append(torch.stack([new_position - position, new_velocity - velocity]))
         position, velocity = new_position, new_velocity
         if position >= 0.45:  # the goal: a new episode from the start region
             position, velocity = -0.6 + 0.2 * torch.rand((), generator=generator), torch.zeros(())
@@ -253,8 +253,10 @@ def test_long_episodes_of_a_stock_env_cluster_and_the_cut_does_not_matter(seed):
     assert decisions[0] == decisions[1]
     assert adjusted_rand_score(_CAR_TRUTH, decisions[0]) == 1.0, decisions[0]
     gaussian = EnvModelMixture(3, 2, likelihood="episode", noise_dof=None, zeta=1e-9,
-                                   generator=torch.Generator().manual_seed(seed))  # fmt: skip
-    assert {gaussian.infer(x, y).cluster for x, y in data} == {0}  # the earlier default
+                               resolution=0.0,
+                               generator=torch.Generator().manual_seed(seed))  # fmt: skip
+    # the earlier default, on the next states its models predicted
+    assert {gaussian.infer(x, y + x[:, :2]).cluster for x, y in data} == {0}
 
 
 def test_student_t_noise_gives_a_step_no_model_fits_almost_no_weight():
@@ -315,3 +317,69 @@ def test_effective_samples_count_a_repeated_step_once():
     assert evidence("ess", 1) == pytest.approx(evidence("sum", 1), rel=0.25)
     assert evidence("ess", 2) == pytest.approx(evidence("ess", 1), rel=0.25)
     assert evidence("sum", 2) == pytest.approx(2 * evidence("sum", 1), rel=0.25)
+
+
+# ------------------------------------------------------------------------------ resolution
+def _offset_batch(offset: float, n: int, seed: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """``y = 2 x - 1 + offset`` on ``n`` inputs uniform in [0, 1], noise std 0.01."""
+    g = torch.Generator().manual_seed(seed)
+    x = torch.rand(n, 1, generator=g)
+    return x, 2 * x - 1 + offset + 0.01 * torch.randn(n, 1, generator=g)
+
+
+def test_distance_is_the_rms_difference_of_the_fits_over_the_explored_inputs():
+    """Linear features, raw units, a flat prior: the two fits are the least-squares lines, and
+    the distance is the RMS of their difference, by hand, over each period's own inputs, the
+    smaller of the two."""
+    mix = _linear_mixture(prior_precision=1e-9, resolution=0.1, zeta=0.0)
+    x1, y1 = _offset_batch(0.0, 50, 0)
+    mix.infer(x1, y1)
+    g = torch.Generator().manual_seed(1)
+    x2 = 0.5 + 0.5 * torch.rand(40, 1, generator=g)  # explored elsewhere: [0.5, 1]
+    y2 = 3 * x2 - 1.2 + 0.01 * torch.randn(40, 1, generator=g)
+    phi2, yn2 = mix._design(x2, y2)
+    stats = mix._sums(phi2, yn2)
+    _, own_mean, _ = mix._posterior(*stats)
+    line = lambda w, x: w[0, 0] + w[1, 0] * x.double()  # noqa: E731
+    by_hand = [
+        float((line(mix.fit_mean[0], x) - line(own_mean, x)).pow(2).mean().sqrt()) for x in (x1, x2)
+    ]
+    assert float(mix.distance(stats[1], own_mean)[0]) == pytest.approx(min(by_hand), rel=1e-6)
+
+
+def test_resolved_log_likelihood_is_the_coarsened_distance():
+    """``-k/2 (d / r)^2`` for the cluster, ``-k/2`` for a new one, whatever the samples."""
+    from llirl.mixture.conjugate import RESOLUTION_SAMPLES
+
+    mix = _linear_mixture(prior_precision=1e-9, resolution=0.2, zeta=0.0)
+    mix.infer(*_offset_batch(0.0, 200, 0))
+    x, y = _offset_batch(0.1, 300, 1)
+    phi, yn = mix._design(x, y)
+    stats = mix._sums(phi, yn)
+    _, own_mean, _ = mix._posterior(*stats)
+    d = float(mix.distance(stats[1], own_mean)[0])
+    assert d == pytest.approx(0.1, abs=0.005)  # the offset, on both sets of inputs
+    expected = -0.5 * RESOLUTION_SAMPLES * (d / 0.2) ** 2
+    assert float(mix.log_likelihood(x, y)[0]) == pytest.approx(expected, rel=1e-9)
+    assert mix.infer(x, y).log_likelihood[-1] == pytest.approx(-0.5 * RESOLUTION_SAMPLES)
+
+
+@pytest.mark.parametrize("n", [30, 3000])
+def test_a_revisit_within_the_resolution_is_kept_and_a_change_beyond_it_opens_whatever_n(n):
+    """The evidence saturates: an offset of half the resolution joins the cluster and one of
+    twice opens another, with 30 samples as with 3,000; the exact evidence (``resolution=0``)
+    splits the near revisit as soon as the samples pin it."""
+    resolved = _linear_mixture(resolution=0.2, prior_precision=1e-3)
+    exact = _linear_mixture(resolution=0.0, prior_precision=1e-3, likelihood="sum")
+    for mix in (resolved, exact):
+        mix.infer(*_offset_batch(0.0, n, 0))
+        mix.infer(*_offset_batch(0.1, n, 1))
+    assert resolved.num_clusters == 1
+    assert exact.num_clusters == (1 if n == 30 else 2)
+    resolved.infer(*_offset_batch(0.45, n, 2))
+    assert resolved.num_clusters == 2
+
+
+def test_resolution_is_checked():
+    with pytest.raises(ValueError, match="resolution"):
+        EnvModelMixture(2, 1, resolution=-0.1)

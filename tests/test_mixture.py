@@ -153,10 +153,15 @@ def test_window_builder_on_a_hand_made_episode():
     assert x[0].tolist() == [0.0, -0.0, 1.0, -1.0]  # [s_0, a_0, s_1, a_1]
     assert x[-1].tolist() == [6.0, -6.0, 7.0, -7.0]
     assert y[0].tolist() == [0.0, 10.0]
-    _, y2, _ = build_windows(batch, "g2", 2)
+    _, y2, _ = build_windows(batch, "g2", 2, state_change=False)
     assert y2[0].tolist() == [0.5, 1.5]
-    _, y3, _ = build_windows(batch, "g3", 2)
+    _, y3, _ = build_windows(batch, "g3", 2, state_change=False)
     assert y3[0].tolist() == [0.0, 0.5, 10.0, 1.5]  # [r_0, s'_0, r_1, s'_1]
+    # the default: the change of state s' - s, here 0.5 at every step
+    _, y2, _ = build_windows(batch, "g2", 2)
+    assert y2[0].tolist() == [0.5, 0.5]
+    _, y3, _ = build_windows(batch, "g3", 2)
+    assert y3[0].tolist() == [0.0, 0.5, 10.0, 0.5]
 
 
 def _data(offset: float, n: int = 256, seed: int = 0):

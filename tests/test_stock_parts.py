@@ -100,7 +100,7 @@ def test_build_windows_names_an_unknown_model():
 
 
 def test_build_windows_reads_a_flat_batch_by_episode():
-    _, y, episode = build_windows(flat_batch([3, 2]), "g2", 2)
+    _, y, episode = build_windows(flat_batch([3, 2]), "g2", 2, state_change=False)
     assert episode.tolist() == [0, 0, 1]  # windows never cross the episode boundary
     assert y[:, 0].tolist() == [1.0, 2.0, 4.0]
 

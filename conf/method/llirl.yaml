@@ -16,6 +16,7 @@ likelihood: ess               # ess: in effective samples (the log predictive ov
 temperature: 1.0              # scale of the mean log-likelihood (likelihood=mean only)
 hard_counts: false            # CRP table sizes: false sums posteriors (eq. 14), true counts assignments
 model: null                   # environment model g1|g2|g3|gr; null: the env config's (env.model)
+state_change: true            # g2/g3 predict the change of state s' - s (false: the next state s', the paper)
 explore_episodes: null        # uniform-policy batches of m episodes per period, for inference only;
                               # null: the env config's (env.explore_episodes: 1 navigation, 3 locomotion)
 explore: null                 # exploration's behaviour policy: uniform (the paper) | policy (the last

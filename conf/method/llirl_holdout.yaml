@@ -7,6 +7,7 @@ defaults:
 name: llirl_holdout
 zeta: 1.0
 window: 4
+state_change: false         # g2/g3 predict the next state, as the paper's models do
 normalise: false
 likelihood: sum
 explore: uniform

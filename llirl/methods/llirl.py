@@ -110,6 +110,8 @@ class LLIRL(LifelongMethod):
         window: ``h``, consecutive steps per environment-model sample.
         model: environment-model form (``g1``/``g2``/``g3``/``gr``); ``None`` takes the env
             config's.
+        state_change: ``g2`` and ``g3`` predict the change of state ``s' - s``; ``False``: the
+            next state (the paper).
         explore_episodes: exploration batches (of ``m`` episodes) per period; ``None`` takes the
             environment config's ``explore_episodes``.
         explore: the behaviour policy of the exploration: ``"uniform"`` (the paper), ``"env"``
@@ -147,6 +149,7 @@ class LLIRL(LifelongMethod):
         normalise: bool = True,
         window: int = 1,
         model: str | None = None,
+        state_change: bool = True,
         explore_episodes: int | None = None,
         explore: ExploreMode | None = None,
         new_policy_init: NewPolicyInit = "from_best",
@@ -177,6 +180,7 @@ class LLIRL(LifelongMethod):
         }
         self.window = int(window)
         self.model = model
+        self.state_change = bool(state_change)
         self.explore_episodes = None if explore_episodes is None else int(explore_episodes)
         self.explore: ExploreMode | None = explore
         self.new_policy_init = new_policy_init
@@ -229,6 +233,7 @@ class LLIRL(LifelongMethod):
             explore_batches=self.explore_episodes,
             new_policy_init=self.new_policy_init,
             action_bounds=(float(env.action_low), float(env.action_high)),
+            state_change=self.state_change,
             comparison=None
             if self.start == "cluster"
             else PolicyComparison(
@@ -280,6 +285,7 @@ class LLIRL(LifelongMethod):
             self.kind,
             self.window,
             action_bounds=bounds,
+            state_change=self.state_change,
         )
         cluster = self.mixture.score(x, y, episodes).cluster
         return self.library.policy(cluster, self.run.actor), {"cluster": cluster + 1}

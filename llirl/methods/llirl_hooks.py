@@ -45,6 +45,7 @@ def exploration_windows(
     window: int,
     *,
     action_bounds: tuple[float, float] | None = None,
+    state_change: bool = True,
     mask_key: NestedKey = MASK_KEY,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, int]:
     """``batches`` exploration batches from ``draw()`` as the mixture's data: ``(X, Y, episode
@@ -55,7 +56,9 @@ def exploration_windows(
         require_keys(batch, window_keys(model), "the exploration batch")
         episodes = as_episodes(batch, mask_key=mask_key)
         steps += int(episodes.get(MASK_KEY).sum())
-        x, y, ep = build_windows(episodes, model, window, action_bounds=action_bounds)
+        x, y, ep = build_windows(
+            episodes, model, window, action_bounds=action_bounds, state_change=state_change
+        )
         xs.append(x)
         ys.append(y)
         eps.append(ep + offset)
@@ -297,6 +300,8 @@ class ClusterInferenceHook(TrainerHookBase):
             the paired difference.
         action_bounds: ``(low, high)`` the environment clips actions to; the models see the
             clipped actions (see :func:`~llirl.mixture.build_windows`).
+        state_change: ``g2`` / ``g3`` predict the change of state ``s' - s`` (the units the
+            mixture's ``resolution`` is measured in); ``False``: the next state (the paper).
         optimizer: the learner's optimiser, whose state follows the policies (see
             :class:`PolicyLibrary`).
         state: the run's state, whose ``env_steps`` the exploration steps are added to.
@@ -317,6 +322,7 @@ class ClusterInferenceHook(TrainerHookBase):
         explore_batches: int = 1,
         new_policy_init: NewPolicyInit = "from_best",
         action_bounds: tuple[float, float] | None = None,
+        state_change: bool = True,
         comparison: PolicyComparison | str | None = AUTO,
         graft: Sequence[str] | str = AUTO,
         start_rule: StartRule | None = None,
@@ -346,7 +352,7 @@ class ClusterInferenceHook(TrainerHookBase):
         self.mixture, self.library, self.actor, self.explorer = mixture, library, actor, explorer
         self.model, self.window, self.explore_batches = model, int(window), int(explore_batches)
         self.new_policy_init = new_policy_init
-        self.action_bounds = action_bounds
+        self.action_bounds, self.state_change = action_bounds, bool(state_change)
         self.comparison, self.graft = start_settings(comparison, graft, explorer, actor, generator)
         self.start_rule = StartRule() if start_rule is None else start_rule
         self.optimizer, self.state, self.generator = optimizer, state, generator
@@ -380,6 +386,7 @@ class ClusterInferenceHook(TrainerHookBase):
             self.model,
             self.window,
             action_bounds=self.action_bounds,
+            state_change=self.state_change,
             mask_key=self.mask_key,
         )
 

@@ -48,6 +48,10 @@ CHOICE_SAMPLES = 1024
 ROBUST_STEPS = 3
 #: The median absolute deviation of a Gaussian times this is its standard deviation.
 MAD_TO_STD = 1.4826
+#: With a resolution: a period's coarsened evidence counts as this many samples at the
+#: resolution, so that the CRP prior (about 21 nats at zeta 1e-9) moves the line between "the
+#: same" and "new" by about 10% of the resolution.
+RESOLUTION_SAMPLES = 200.0
 
 
 class RandomFeatures(nn.Module):
@@ -134,6 +138,13 @@ class EnvModelMixture(MixtureBase):
             inflating the noise estimate until real differences vanish. ``None`` or ``inf``
             (the t-distribution's limit): Gaussian noise, the exact conjugate model. Defaults
             to ``4.0``.
+        resolution: ``r``, the smallest difference between environments that can open a
+            cluster, as a fraction of the targets' spread (the first period's, per output):
+            a period whose own fit lies within ``r`` of a cluster's (RMS over the explored
+            inputs, on the output where they differ most; :meth:`distance`) joins the nearest
+            such cluster, whatever the exact evidence says, which any difference at all makes
+            decisive once the model predicts well; beyond it the exact evidence judges.
+            ``0``: the exact evidence alone (the paper's rule). Defaults to ``0.2``.
         normalise: inputs and targets scaled by the first period's statistics. Defaults to
             ``True``.
         generator: draws the random features.
@@ -165,6 +176,7 @@ class EnvModelMixture(MixtureBase):
         prior_precision: float | None = None,
         min_sigma: float = 0.05,
         noise_dof: float | None = 4.0,
+        resolution: float = 0.2,
         normalise: bool = True,
         generator: torch.Generator | None = None,
         device: str | torch.device = "cpu",
@@ -174,7 +186,8 @@ class EnvModelMixture(MixtureBase):
                          device=device)  # fmt: skip
         check_settings(lengthscale=lengthscale, prior_precision=prior_precision,
                        min_sigma=min_sigma, noise_dof=noise_dof,
-                       num_features=num_features)  # fmt: skip
+                       num_features=num_features, resolution=resolution)  # fmt: skip
+        self.resolution = float(resolution)
         self.choose_lengthscale = lengthscale is None
         self.choose_precision = prior_precision is None
         self.prior_precision = 1.0 if prior_precision is None else float(prior_precision)
@@ -437,6 +450,67 @@ class EnvModelMixture(MixtureBase):
         times = integrated_time(torch.cat([ratios, per_sample[-1:]]), episodes)
         return raw / times.max(), times.tolist()
 
+    def distance(self, gram: torch.Tensor, own_mean: torch.Tensor) -> torch.Tensor:
+        """``[L]``: how far the period's environment lies from each cluster's, in normalised
+        target units: the root mean square, over the explored inputs, of the difference between
+        the cluster's posterior-mean function and the period's own fit, on the output where it
+        is largest (a change that moves one output of many is not diluted by the others).
+
+        The mean over a set of inputs comes exactly from its Gram matrix (``G = sum w phi
+        phi^T``, whose constant entry is the samples' total weight): ``tr(Delta^T G Delta) /
+        G[0, 0]`` for the weight difference ``Delta``. It is taken over the period's inputs and
+        over the cluster's, and the smaller kept: each fit is trusted where it has data, so a
+        revisit explored elsewhere than before, where one of the two extrapolates, is not, for
+        that, another environment, while a real difference shows on both.
+
+        Args:
+            gram: the period's (weighted) Gram matrix ``[F, F]``.
+            own_mean: the period's own posterior-mean weights ``[F, D]``.
+        """
+        if not self.num_clusters:
+            return gram.new_zeros(0)
+        delta = self.fit_mean - own_mean  # [L, F, D]
+        on_period = (delta * (gram @ delta)).sum(-2) / gram[0, 0].clamp_min(1e-12)
+        on_cluster = (delta * (self.gram @ delta)).sum(-2)
+        on_cluster = on_cluster / self.gram[:, 0, 0].clamp_min(1e-12).unsqueeze(-1)
+        squared = torch.minimum(on_period, on_cluster).clamp_min(0)  # [L, D]
+        return squared.amax(-1).sqrt()
+
+    @staticmethod
+    def _coarsened(distance: torch.Tensor) -> torch.Tensor:
+        """``[L + 1]``: the coarsened log-likelihoods, ``-k / 2 (d_l / r)^2`` for each cluster at
+        ``d_l / r = distance [L]`` (:meth:`distance` over the resolution) and ``-k / 2`` for a
+        new one, with ``k =`` :data:`RESOLUTION_SAMPLES`: the period lies within the resolution
+        of some cluster, and joins the nearest (the CRP's prior moves the line by a few percent
+        of ``r``); the evidence of a period is bounded, whatever its number of steps."""
+        scores = torch.cat([distance.pow(2), distance.new_ones(1)])
+        return -0.5 * RESOLUTION_SAMPLES * scores
+
+    def _judge(
+        self,
+        stats: tuple[torch.Tensor, ...],
+        phi: torch.Tensor,
+        yn: torch.Tensor,
+        episodes: torch.Tensor | None,
+        weight: torch.Tensor | None,
+    ) -> tuple[torch.Tensor, list[float] | None, torch.Tensor | None]:
+        """``(log-likelihoods [L + 1], integrated times or None, distances / r [L] or None)``.
+
+        Without a resolution: the exact evidence in the configured units. With one: the exact
+        evidence where some cluster lies further than the resolution, the coarsened evidence
+        (:meth:`_coarsened`) where one lies within it: whatever the exact evidence says, a
+        difference smaller than the resolution is not another environment; above it, the exact
+        evidence judges as before. (The posterior's prior is added by the caller.)
+        """
+        predictive = self._predictive(stats)
+        exact, times = self._in_units(predictive, phi, yn, episodes, weight)
+        if self.resolution <= 0:
+            return exact, times, None
+        distance = self.distance(stats[1], predictive[1][0]) / self.resolution
+        if bool((distance <= 1.0).any()):
+            return self._coarsened(distance), times, distance
+        return exact, times, distance
+
     @torch.no_grad()
     def log_likelihood(
         self, x: torch.Tensor, y: torch.Tensor, episodes: torch.Tensor | None = None
@@ -447,7 +521,7 @@ class EnvModelMixture(MixtureBase):
         phi, yn = self._design(x, y)
         weight = self._robust_weights(phi, yn)
         stats = self._sums(phi, yn, weight)
-        log_lik, _ = self._in_units(self._predictive(stats), phi, yn, episodes, weight)
+        log_lik, _, _ = self._judge(stats, phi, yn, episodes, weight)
         return log_lik[: self.num_clusters]
 
     def noise_std(self) -> torch.Tensor:
@@ -521,7 +595,7 @@ class EnvModelMixture(MixtureBase):
         stats = self._sums(phi, yn, weight)
         old = self.num_clusters
         log_prior = self.prior.log_prior()
-        log_lik, times = self._in_units(self._predictive(stats), phi, yn, episodes, weight)
+        log_lik, times, distance = self._judge(stats, phi, yn, episodes, weight)
         initial_log = torch.log_softmax(log_lik + log_prior, dim=0)
         if not bool(torch.isfinite(initial_log).any()):
             raise NumericalError("environment-model posterior")
@@ -551,6 +625,7 @@ class EnvModelMixture(MixtureBase):
             num_samples=int(x.shape[0]),
             noise_std=self.noise_std().tolist(),
             integrated_time=times,
+            distance=None if distance is None else distance.tolist(),
         )
 
     @torch.no_grad()

@@ -51,6 +51,8 @@ class InferenceResult:
     #: ``likelihood="ess"``: the integrated autocorrelation time of each cluster's per-step
     #: log-likelihood ratios against the new cluster, then of the new cluster's own
     integrated_time: list[float] | None = None
+    #: with a resolution: each cluster's distance from the period, in units of the resolution
+    distance: list[float] | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)

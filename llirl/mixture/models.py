@@ -88,6 +88,7 @@ def build_windows(
     window: int,
     *,
     action_bounds: tuple[float, float] | None = None,
+    state_change: bool = True,
     mask_key: NestedKey = MASK_KEY,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Cuts a collected batch into the model's inputs and targets.
@@ -104,6 +105,11 @@ def build_windows(
             inputs, so that the models see the action the environment applied (a Gaussian
             policy's raw samples run far outside the box, and the clip is a kink no smooth model
             should have to learn). ``None`` leaves them as recorded.
+        state_change: ``g2`` and ``g3`` predict the change of state ``s' - s`` instead of the
+            next state ``s'`` (the paper's form): the same information, in units where a change
+            of the dynamics is a sizeable fraction of the targets' spread (a next state's
+            spread is mostly the state's own), the units of the mixture's ``resolution``.
+            Defaults to ``True``.
         mask_key: where a padded batch keeps its mask. Defaults to ``("collector", "mask")``.
 
     Returns:
@@ -115,7 +121,7 @@ def build_windows(
         raise ValueError(f"window must be >= 1, got {window}")
     require_keys(batch, window_keys(kind), "build_windows")
     batch = as_episodes(batch, mask_key=mask_key)
-    pairs, target = _inputs_and_targets(batch, kind, action_bounds)
+    pairs, target = _inputs_and_targets(batch, kind, action_bounds, state_change)
     mask = batch.get(("collector", "mask"))
     if pairs.shape[1] < window:
         return (
@@ -135,7 +141,10 @@ def build_windows(
 
 
 def _inputs_and_targets(
-    batch: TensorDictBase, kind: str, action_bounds: tuple[float, float] | None
+    batch: TensorDictBase,
+    kind: str,
+    action_bounds: tuple[float, float] | None,
+    state_change: bool = False,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Each step's model input and target ``([m, T, d_in], [m, T, d_out])`` of a padded batch."""
     reward = batch.get(("next", "reward"))
@@ -145,6 +154,8 @@ def _inputs_and_targets(
     if action_bounds is not None:
         act = act.clamp(*action_bounds)
     next_obs = batch.get(("next", "observation"))
+    if state_change:
+        next_obs = next_obs - obs
     target = {"g1": reward, "g2": next_obs, "g3": torch.cat([reward, next_obs], -1)}[kind]
     return torch.cat([obs, act], -1), target
 
