@@ -144,7 +144,7 @@ class EnvModelMixture(MixtureBase):
             inputs, on the output where they differ most; :meth:`distance`) joins the nearest
             such cluster, whatever the exact evidence says, which any difference at all makes
             decisive once the model predicts well; beyond it the exact evidence judges.
-            ``0``: the exact evidence alone (the paper's rule). Defaults to ``0.2``.
+            ``0``: the exact evidence alone (the paper's rule). Defaults to ``0.15``.
         normalise: inputs and targets scaled by the first period's statistics. Defaults to
             ``True``.
         generator: draws the random features.
@@ -176,7 +176,7 @@ class EnvModelMixture(MixtureBase):
         prior_precision: float | None = None,
         min_sigma: float = 0.05,
         noise_dof: float | None = 4.0,
-        resolution: float = 0.2,
+        resolution: float = 0.15,
         normalise: bool = True,
         generator: torch.Generator | None = None,
         device: str | torch.device = "cpu",

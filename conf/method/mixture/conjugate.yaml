@@ -15,6 +15,6 @@ min_sigma: 0.05               # prior guess of the noise std, as a fraction of t
 noise_dof: null               # Student-t noise with these degrees of freedom (steps no smooth model
                               # fits weigh little); .inf: Gaussian noise (the exact conjugate model);
                               # null: the env config's (env.noise_dof: 4 unless it says otherwise)
-resolution: 0.2               # environments whose models differ by less than this fraction of the targets'
+resolution: 0.15              # environments whose models differ by less than this fraction of the targets'
                               # spread (RMS over the explored inputs, the output that differs most) are one;
                               # above it the exact evidence judges; 0: the exact evidence alone (the paper's)
