@@ -23,6 +23,13 @@ unit per episode makes the answer depend on where the exploration was cut into e
 effective sample size of the per-step log-likelihood ratios depends on neither. The noise is
 Student-t by default (``noise_dof``), so that the few steps of a real environment that no smooth
 model fits (walls, clipping) do not hide the differences between tasks.
+
+Exact evidence grows with every step, so once a model predicts well any difference between two
+visits, however small, is decisive: the known failure of Dirichlet-process mixtures whose
+components are even slightly wrong (more data, more clusters). The ``resolution`` bounds it: a
+period whose own fit lies within ``r`` (a fraction of the targets' spread, RMS over the explored
+inputs) of some cluster's joins the nearest on a coarsened likelihood that does not grow with the
+data; above it the exact evidence judges as before (:meth:`EnvModelMixture.distance`).
 """
 
 from __future__ import annotations
