@@ -144,7 +144,7 @@ def _inputs_and_targets(
     batch: TensorDictBase,
     kind: str,
     action_bounds: tuple[float, float] | None,
-    state_change: bool = False,
+    state_change: bool,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Each step's model input and target ``([m, T, d_in], [m, T, d_out])`` of a padded batch."""
     reward = batch.get(("next", "reward"))
