@@ -7,6 +7,7 @@ defaults:
                               # after learner, so that a locomotion env can make ppo the default
   - schedule: iid             # the task sequence (iid|recurring|cyclic|blocks|drift)
   - logger: csv               # where the metrics go (csv|tensorboard|wandb|none)
+  - override hydra/job_logging: lifelong  # every line to lifelong.log, warnings to the terminal
   - _self_
 
 seed: 0                       # seeds every random stream of the run
@@ -33,12 +34,18 @@ checkpoint:
 
 progress: true                # show a progress bar over periods and iterations
 resume: false                 # continue the run in hydra.run.dir after its last finished period
+overwrite: false              # start over in a hydra.run.dir that holds a run (else refused)
 
 hydra:
   job:
     chdir: false
+    config:
+      override_dirname:       # a sweep's job folders are named after what the job sets
+        kv_sep: "-"           # multirun/<date>/<time>/method-ca_seed-0/
+        item_sep: _
+        exclude_keys: [resume, overwrite, progress]
   run:
     dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
   sweep:
     dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
-    subdir: ${hydra.job.num}
+    subdir: ${hydra.job.override_dirname}

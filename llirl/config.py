@@ -71,6 +71,12 @@ def check_range(
 def validate_run_config(cfg: DictConfig) -> None:
     """Checks every setting the lifelong loop reads; raises on the first bad one."""
     check_range(cfg, "seed", lambda v: v >= 0, ">= 0", integer=True)
+    if _get(cfg, "resume", False) and _get(cfg, "overwrite", False):
+        raise ConfigError(
+            "overwrite",
+            "true with resume=true: continue the run (resume) or start it over "
+            "(overwrite), not both",
+        )
     _validate_device(cfg)
     check_range(
         cfg, "schedule.num_periods", lambda v: v >= 1, ">= 1 (or null)", integer=True, optional=True
@@ -338,8 +344,9 @@ def _check_moved(key: str, value: str) -> None:
         )
 
 
-def differing_keys(saved: DictConfig, current: DictConfig) -> list[str]:
-    """Dotted keys whose values differ between two configurations (resume-free keys left out)."""
+def differing_keys(saved: DictConfig, current: DictConfig) -> dict[str, tuple[Any, Any]]:
+    """Dotted keys whose values differ between two configurations, each with its saved and its
+    current value (a key one of them lacks: ``None``; resume-free keys left out)."""
 
     def flat(cfg: DictConfig) -> dict[str, Any]:
         out: dict[str, Any] = {}
@@ -357,4 +364,4 @@ def differing_keys(saved: DictConfig, current: DictConfig) -> list[str]:
     a, b = flat(saved), flat(current)
     keys = sorted(set(a) | set(b))
     free = [k for k in keys if k in RESUME_FREE_KEYS or k.split(".")[0] in RESUME_FREE_KEYS]
-    return [k for k in keys if k not in free and a.get(k) != b.get(k)]
+    return {k: (a.get(k), b.get(k)) for k in keys if k not in free and a.get(k) != b.get(k)}

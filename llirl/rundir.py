@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import os
 import re
 import socket
@@ -17,7 +18,7 @@ import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Literal, TypedDict
+from typing import Any, Literal, TypedDict
 
 log = logging.getLogger(__name__)
 
@@ -59,11 +60,12 @@ RUN_FILES: tuple[str, ...] = (
 )  # fmt: skip
 
 #: Keys of ``config.yaml`` (a top-level group, or one dotted key) that may differ between a run
-#: and its resumption: none changes what the run computes (``checkpoint``: how many checkpoints
+#: and its resumption: none changes what the run computes (``overwrite``: whether a command may
+#: start over a directory's run; ``checkpoint``: how many checkpoints
 #: are kept; ``method.pretrain_checkpoint_s``: how often MAML saves its meta-training's progress;
 #: runs saved before either existed lack it). The report does not compare them either.
 RESUME_FREE_KEYS: tuple[str, ...] = (
-    "resume", "progress", "checkpoint", "method.pretrain_checkpoint_s",
+    "resume", "overwrite", "progress", "checkpoint", "method.pretrain_checkpoint_s",
 )  # fmt: skip
 
 #: ``summary.json``'s ``status``: only ``"complete"`` means every period is finished.
@@ -117,6 +119,23 @@ REQUIRED_KEYS: tuple[str, ...] = (
 )  # fmt: skip
 #: The return statistics of a summary, as :func:`llirl.trainer.results.return_metrics` fills them.
 RETURN_KEYS: tuple[str, ...] = ("mean_return", "se_return", "jumpstart_return", "final_return")
+
+
+def strict_json(value: Any, **kwargs: Any) -> str:
+    """``value`` as strict JSON: NaN and the infinities (an evaluation not made yet, a
+    log-probability of zero) are written ``null``, which every JSON reader accepts, where
+    Python's default ``NaN`` / ``Infinity`` are refused by strict readers (``jq``, browsers)."""
+
+    def clean(v: Any) -> Any:
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items()}
+        if isinstance(v, list | tuple):
+            return [clean(x) for x in v]
+        return v
+
+    return json.dumps(clean(value), allow_nan=False, **kwargs)
 
 
 def checkpoint_name(age: int) -> str:
@@ -338,5 +357,6 @@ __all__ = [
     "commit",
     "file_mode",
     "hold_run_dir",
+    "strict_json",
     "write_temp",
 ]

@@ -67,6 +67,7 @@ class RunSchema:
     checkpoint: CheckpointSchema = field(default_factory=CheckpointSchema)
     progress: bool = True
     resume: bool = False
+    overwrite: bool = False
     bench: Optional[dict[str, Any]] = None  # noqa: UP045  (the settings of pipelines.bench)
 
 

@@ -33,8 +33,10 @@ def test_command_writes_the_contract_files(tmp_path):
     scalars = tmp_path / "logs" / "scalars"
     for name in ("train/return.csv", "train/loss.csv"):
         lines = (scalars / name).read_text().strip().splitlines()
-        assert len(lines) == 6, name  # one row per iteration
+        assert lines[0] == "step,value" and len(lines) == 1 + 6, name  # one row per iteration
     assert "mean return" in proc.stdout
+    log = (tmp_path / "lifelong.log").read_text()  # the run's lines are in its log
+    assert "mean return" in log and "status complete" in log
 
 
 def test_unknown_names_list_the_valid_ones(tmp_path):
@@ -58,7 +60,10 @@ def test_bad_value_exits_nonzero_naming_the_setting(tmp_path):
 def test_multirun_over_seeds(tmp_path):
     proc = lifelong("-m", *TINY, "seed=0,1", f"hydra.sweep.dir={tmp_path}", "progress=false")
     assert proc.returncode == 0, proc.stderr
-    summaries = [json.loads((tmp_path / str(i) / "summary.json").read_text()) for i in (0, 1)]
+    jobs = [f"logger-none_schedule.num_periods-2_seed-{i}_train.episodes-4_train.iterations-3"
+            for i in (0, 1)]  # fmt: skip
+    assert sorted(p.name for p in tmp_path.iterdir() if p.is_dir()) == jobs  # named by the grid
+    summaries = [json.loads((tmp_path / job / "summary.json").read_text()) for job in jobs]
     assert [s["seed"] for s in summaries] == [0, 1]
     assert all(s["status"] == "complete" for s in summaries)
 

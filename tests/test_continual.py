@@ -130,7 +130,8 @@ def test_evaluation_leaves_returns_bit_identical(tmp_path, method):
     info = json.loads((tmp_path / "every2" / "eval.json").read_text())
     assert evals.shape == (2, 2 + 2) and info["periods"] == [2, 4]
     assert info["probe_columns"] == [2, 3] and len(info["reference"]) == 4
-    assert np.isnan(info["reference"][:2]).all() and np.isfinite(info["reference"][2:]).all()
+    assert info["reference"][:2] == [None, None]  # strict JSON: not evaluated is null
+    assert np.isfinite(info["reference"][2:]).all()
     assert np.isfinite(evals[:, 2:]).all()  # probes are always evaluated
     seen_first = info["period_columns"][:2]
     assert np.isfinite(evals[0, seen_first]).all()

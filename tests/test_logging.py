@@ -31,7 +31,9 @@ def expected_steps(name: str) -> list[int]:
 
 def csv_steps(run_dir: Path, name: str) -> list[int]:
     path = run_dir / "logs" / "scalars" / f"{name}.csv"
-    return [int(float(line.split(",")[0])) for line in path.read_text().splitlines()]
+    header, *rows = path.read_text().splitlines()
+    assert header == "step,value", path  # one header row, even after a resume
+    return [int(float(line.split(",")[0])) for line in rows]
 
 
 def test_metric_names_are_unique_prefixed_and_documented():
@@ -67,9 +69,11 @@ def test_csv_logs_every_metric_once_per_step(tmp_path):
     hparams = (tmp_path / "logs" / "texts" / "hparams0.txt").read_text()
     assert "method.name: llirl" in hparams and "train.iterations: 3" in hparams
     # the timings are wall-clock seconds: positive, and a period outlasts its iterations
-    rows = (tmp_path / "logs" / "scalars" / f"{names.TIME_PERIOD}.csv").read_text().splitlines()
+    rows = (tmp_path / "logs" / "scalars" / f"{names.TIME_PERIOD}.csv").read_text().splitlines()[1:]
     period_s = [float(r.split(",")[1]) for r in rows]
-    rows = (tmp_path / "logs" / "scalars" / f"{names.TIME_ITERATION}.csv").read_text().splitlines()
+    rows = (
+        (tmp_path / "logs" / "scalars" / f"{names.TIME_ITERATION}.csv").read_text().splitlines()[1:]
+    )
     iteration_s = [float(r.split(",")[1]) for r in rows]
     assert all(t > 0 for t in iteration_s + period_s)
     assert period_s[0] >= sum(iteration_s[:ITERATIONS])

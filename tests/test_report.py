@@ -106,8 +106,10 @@ def test_table_has_known_means_se_and_the_paper_numbers(tmp_path):
     out, built = report(tmp_path)
     table = (out / "table.md").read_text()
     assert table == built.table
-    assert row_of(table, "ca")[1:3] == [f"-3.00 ± {SE:.2f}", "-33.82"]
-    assert row_of(table, "llirl")[1:3] == [f"-2.00 ± {SE:.2f}", "-11.36"]
+    # the paper's numbers, in brackets: these runs are not of the paper's protocol
+    assert row_of(table, "ca")[1:3] == [f"-3.00 ± {SE:.2f}", "(-33.82)"]
+    assert row_of(table, "llirl")[1:3] == [f"-2.00 ± {SE:.2f}", "(-11.36)"]
+    assert "in brackets beside a row of another protocol" in table
     assert "over the run's T per-period means" in table  # one seed: se over periods
     assert "Protocol of every cell: 4 periods x 3 iterations x 4 episodes per iteration" in table
     rows = {r["method"]: r for r in read_csv(out / "table.csv")}
@@ -438,3 +440,43 @@ def test_settings_that_do_not_change_results_do_not_split_rows(tmp_path):
     out, _ = report(tmp_path)
     (row,) = read_csv(out / "table.csv")
     assert row["seeds"] == "0;1" and row["method"] == "maml"
+
+
+def test_no_text_of_any_figure_is_cut(tmp_path, monkeypatch):
+    import llirl.report.build as build
+    from llirl.report.figures import text_outside
+
+    cut: dict[str, list[str]] = {}
+    save = build.save_figure
+
+    def checked(fig, stem, formats):
+        cut[stem.name] = text_outside(fig)
+        return save(fig, stem, formats)
+
+    monkeypatch.setattr(build, "save_figure", checked)
+    for seed in (0, 1):
+        make_run(tmp_path / "runs", f"ca{seed}", seed=seed)
+        make_run(tmp_path / "runs", f"llirl{seed}", method="llirl", seed=seed,
+                 returns=RETURNS + 1.0, num_clusters=2, assignments=[1, 2, 1, 2])  # fmt: skip
+    report(tmp_path)
+    assert {
+        "curves_navigation_goal",
+        "periods_navigation_goal",
+        "clusters_map_llirl_goal_s0",
+        "time_to_threshold_navigation_goal",
+        "jumpstart_navigation_goal",
+    } <= set(cut)
+    assert not any(cut.values()), {k: v for k, v in cut.items() if v}
+
+
+def test_identical_rows_are_said_to_be_identical(tmp_path):
+    from llirl.report.figures import hidden_labels
+
+    make_run(tmp_path / "runs", "ca")
+    make_run(tmp_path / "runs", "llirl", method="llirl", num_clusters=4, assignments=[1, 2, 3, 4])
+    _, built = report(tmp_path)
+    assert "Identical returns, run for run (`returns.npy` equal): ca and llirl on Type I" in (
+        built.table
+    )
+    lines = {"ca": np.array([1.0, np.nan]), "llirl": np.array([1.0, np.nan]), "x": np.ones(2)}
+    assert hidden_labels(lines) == {"ca": "ca", "llirl": "llirl (= ca, hidden under it)", "x": "x"}

@@ -169,10 +169,15 @@ def test_resume_of_a_finished_run_changes_nothing(tmp_path):
     run = tmp_path / "run"
     proc = start(run, "method=ca", "schedule.num_periods=2")
     assert proc.wait(timeout=300) == 0
-    before = {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()}
+
+    def files() -> dict[str, bytes]:  # the log is appended to by every command: not a run file
+        return {p.name: p.read_bytes() for p in run.iterdir() if p.is_file() and p.suffix != ".log"}
+
+    before = files()
     done = finish(run, "method=ca", "schedule.num_periods=2")
     assert done.returncode == 0 and "already complete" in done.stdout
-    assert {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()} == before
+    assert files() == before
+    assert "already complete" in (run / "lifelong.log").read_text()
 
 
 def test_a_run_started_over_in_a_used_directory_keeps_nothing_of_the_one_before(tmp_path):
@@ -180,11 +185,16 @@ def test_a_run_started_over_in_a_used_directory_keeps_nothing_of_the_one_before(
     assert start(run, "method=llirl", "schedule.num_periods=2").wait(timeout=300) == 0
     again = start(run, "method=ca", "schedule.num_periods=1", "train.iterations=3")
     _, err = again.communicate(timeout=300)
+    assert again.returncode == 2 and "overwrite=true" in err, err  # refused unless asked
+    again = start(
+        run, "method=ca", "schedule.num_periods=1", "train.iterations=3", "overwrite=true"
+    )
+    _, err = again.communicate(timeout=300)
     assert again.returncode == 0, err
     assert not (run / "clusters.jsonl").exists()  # LLIRL's records went with its run
     assert not list(run.glob("checkpoint.*.pt"))
-    rows = (run / "logs" / "scalars" / "train" / "return.csv").read_text().splitlines()
-    assert [int(r.split(",")[0]) for r in rows] == [0, 1, 2]
+    header, *rows = (run / "logs" / "scalars" / "train" / "return.csv").read_text().splitlines()
+    assert header == "step,value" and [int(r.split(",")[0]) for r in rows] == [0, 1, 2]
     summary = json.loads((run / "summary.json").read_text())
     assert (summary["method"], summary["num_periods"], summary["status"]) == ("ca", 1, "complete")
     assert np.load(run / "returns.npy").shape == (1, 3)

@@ -106,6 +106,11 @@ class RunContext(Protocol):
         SIGTERM): a method's own long loop (pre-training) calls it between iterations."""
         ...
 
+    def pretraining_progress(self, done: int, total: int) -> None:
+        """A method's own pre-training loop reports ``done`` of ``total`` iterations (the
+        command line shows them in a progress bar)."""
+        ...
+
 
 class LifelongMethod:
     """Base class of the methods; every call has a do-nothing default.

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import functools
 import inspect
-import json
 from collections.abc import Callable, Sequence
 from typing import Any, cast
 
@@ -46,7 +45,7 @@ from llirl.mixture.models import check_model, input_dim, output_dim
 from llirl.periods import metrics as names
 from llirl.policies.exploration import ExplorationPolicy
 from llirl.policies.gaussian import UniformPolicy
-from llirl.rundir import CLUSTERS_FILE
+from llirl.rundir import CLUSTERS_FILE, strict_json
 from llirl.seeding import make_generator
 
 RECORDS_FILE = CLUSTERS_FILE
@@ -294,7 +293,7 @@ class LLIRL(LifelongMethod):
         run = self.run
         self.records.append(record)
         with open(run.run_dir / RECORDS_FILE, "a") as f:
-            f.write(json.dumps(record) + "\n")
+            f.write(strict_json(record) + "\n")
         if run.logger is not None:
             metrics = {
                 names.LIFELONG_NUM_CLUSTERS: float(result.num_clusters),
@@ -316,7 +315,7 @@ class LLIRL(LifelongMethod):
         self.library.load_state_dict(state["library"])
         self.records = list(state["records"])
         # The records file may hold a line of the period the run was interrupted in.
-        text = "".join(json.dumps(r) + "\n" for r in self.records)
+        text = "".join(strict_json(r) + "\n" for r in self.records)
         (self.run.run_dir / RECORDS_FILE).write_text(text)
 
     def summary(self) -> dict[str, Any]:

@@ -256,6 +256,26 @@ def start_settings(
     return comparison, default_graft(actor) if isinstance(graft, str) else tuple(graft)
 
 
+def new_cluster_margin(result: InferenceResult) -> dict[str, float | None]:
+    """How near the period came to the other decision, in nats, from the candidates' prior and
+    likelihood (the new-cluster candidate is the last entry of each list).
+
+    ``new_cluster_lead``: the new candidate's log-likelihood minus that of the best kept
+    cluster (the kept one with the highest prior plus log-likelihood); ``new_cluster_needs``:
+    the lead the prior asks of it, that cluster's log prior minus the new candidate's. The
+    candidate wins the inference's first step exactly when its lead exceeds what it needs.
+    Both are ``None`` in the first period, which has no kept cluster.
+    """
+    prior, likelihood = result.log_prior, result.log_likelihood
+    if len(likelihood) < 2:
+        return {"new_cluster_lead": None, "new_cluster_needs": None}
+    best = max(range(len(likelihood) - 1), key=lambda k: prior[k] + likelihood[k])
+    return {
+        "new_cluster_lead": likelihood[-1] - likelihood[best],
+        "new_cluster_needs": prior[best] - prior[-1],
+    }
+
+
 class ClusterInferenceHook(TrainerHookBase):
     """Period start: explore, infer the cluster, start from that cluster's policy.
 
@@ -472,6 +492,7 @@ class ClusterInferenceHook(TrainerHookBase):
             "start_returns": start_returns,
             "explore_steps": steps,
             "inference_s": round(time.perf_counter() - start, 4),
+            **new_cluster_margin(result),
         }
         if self.on_result is not None:
             self.on_result(period, result, record)

@@ -131,6 +131,7 @@ class PretrainProgress:
         Raises:
             RunInterrupted: the run was asked to stop; the progress is saved.
         """
+        self.method.run.pretraining_progress(done, total)
         try:
             self.method.run.stop_if_asked()
         except RunInterrupted:

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import copy
 import io
-import json
 import math
 import time
 from collections.abc import Callable
@@ -41,7 +40,7 @@ from llirl.collectors.episodes import EpisodeCollector, episode_returns
 from llirl.periods.hooks import PeriodClock
 from llirl.periods.state import LifelongState
 from llirl.policies.exploration import sampling_from
-from llirl.rundir import EVAL_FILE, EVAL_INFO_FILE, atomic_write_bytes
+from llirl.rundir import EVAL_FILE, EVAL_INFO_FILE, atomic_write_bytes, strict_json
 from llirl.transforms.task_schedule import TaskSchedule
 
 #: ``choose(env, generator) -> (policy weights, what answered)``: the method's start on ``env``.
@@ -199,7 +198,7 @@ class EvaluationHook(TrainerHookBase):
         buf = io.BytesIO()
         np.save(buf, np.asarray(self.rows, dtype=np.float64).reshape(-1, self.num_columns))
         atomic_write_bytes(self.run_dir / EVAL_FILE, buf.getvalue())
-        text = json.dumps(self.info(), indent=1) + "\n"
+        text = strict_json(self.info(), indent=1) + "\n"
         atomic_write_bytes(self.run_dir / EVAL_INFO_FILE, text.encode())
 
     # ----------------------------------------------------------------------------- state

@@ -28,6 +28,7 @@ from llirl.report.figures import (
 )
 from llirl.report.groups import RunGroup, group_runs, ordered_labels, run_names, slug
 from llirl.report.metrics import EnvResults, env_results
+from llirl.report.paper import env_title
 from llirl.report.runs import Run, load_runs
 from llirl.report.settings import ReportSettings
 from llirl.report.stats import Band, bootstrap_band, generator, seed_band
@@ -164,7 +165,7 @@ def _cluster_maps(out: Path, groups: Sequence[RunGroup], settings: ReportSetting
             continue
         goals, clusters = data
         fig = cluster_map_figure(
-            f"{group.label} on {run.env}, seed {run.seed}",
+            f"{group.label} on {env_title(run.env)}, seed {run.seed}",
             goals,
             clusters,
             cluster_map_periods(settings.cluster_periods, goals.shape[0]),

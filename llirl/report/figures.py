@@ -20,6 +20,7 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from matplotlib.ticker import MaxNLocator
 
 from llirl.report.paper import env_title
 from llirl.report.stats import Band, Estimate
@@ -103,14 +104,18 @@ def curves_figure(
     """Learning curves: return at each iteration of a period, mean over periods (and seeds)."""
     fig = new_figure()
     ax = fig.add_subplot()
+    names = hidden_labels({label: band.mean for label, band in bands.items()})
     for label, band in bands.items():
         x = np.arange(1, band.mean.shape[0] + 1)
         ax.fill_between(x, band.low, band.high, color=colors[label], alpha=0.2, linewidth=0)
-        ax.plot(x, band.mean, color=colors[label], label=label, linewidth=1.4)
+        ax.plot(x, band.mean, color=colors[label], label=names[label], linewidth=1.4)
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True, steps=[1, 2, 5, 10]))
     ax.set_xlabel("iteration within the period")
     ax.set_ylabel("return")
     ax.set_title(
-        f"{env_title(env)}: mean over periods, {confidence:.0%} bootstrap band", fontsize=9
+        f"{env_title(env)}: mean over periods, {confidence:.0%} bootstrap band",
+        fontsize=9,
+        wrap=True,
     )
     fig.legend(loc="outside right upper")
     return fig
@@ -127,18 +132,50 @@ def periods_figure(
     fig = new_figure()
     ax = fig.add_subplot()
     banded = False
+    names = hidden_labels({label: mean for label, (mean, _) in curves.items()})
     for label, (mean, band) in curves.items():
         x = np.arange(1, mean.shape[0] + 1)
         if band is not None:
             ax.fill_between(x, band.low, band.high, color=colors[label], alpha=0.2, linewidth=0)
             banded = True
-        ax.plot(x, mean, color=colors[label], label=label, linewidth=1.2, marker=".", markersize=3)
+        ax.plot(x, mean, color=colors[label], label=names[label], linewidth=1.2, marker=".",
+                markersize=3)  # fmt: skip
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True, steps=[1, 2, 5, 10]))
     ax.set_xlabel("period")
     ax.set_ylabel("mean return of the period")
     note = f", {confidence:.0%} bootstrap band over seeds" if banded else ""
-    ax.set_title(f"{env_title(env)}: return per period{note}", fontsize=9)
+    ax.set_title(f"{env_title(env)}: return per period{note}", fontsize=9, wrap=True)
     fig.legend(loc="outside right upper")
     return fig
+
+
+def hidden_labels(lines: Mapping[str, np.ndarray]) -> dict[str, str]:
+    """Legend labels that say when a line lies exactly under an earlier one (a short run in
+    which two methods made the same choices draws one line where two are expected)."""
+    names: dict[str, str] = {}
+    for label, values in lines.items():
+        same = [k for k in names if np.array_equal(lines[k], values, equal_nan=True)]
+        names[label] = f"{label} (= {same[0]}, hidden under it)" if same else label
+    return names
+
+
+def text_outside(fig: Figure) -> list[str]:
+    """What of ``fig`` reaches beyond its edges, as a reader would see it cut: each axes (its
+    title, labels and the tick labels it draws), legend and the figure's title that does, named
+    by its text. Draws the figure to measure them."""
+    renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
+    fig.draw(renderer)
+    box = fig.bbox.padded(1)
+    parts: list[tuple[str, Any]] = [(ax.get_title() or "an axes", ax) for ax in fig.axes]
+    parts += [("legend", legend) for legend in fig.legends]
+    parts += [(text.get_text(), text) for text in fig.texts]  # the suptitle among them
+    cut = []
+    for name, artist in parts:
+        extent = artist.get_tightbbox(renderer) if hasattr(artist, "get_tightbbox") else None
+        extent = extent if extent is not None else artist.get_window_extent(renderer)
+        if extent.x0 < box.x0 or extent.x1 > box.x1 or extent.y0 < box.y0 or extent.y1 > box.y1:
+            cut.append(name)
+    return cut
 
 
 def _bars(ax: Axes, values: Mapping[str, Estimate], colors: Mapping[str, Any]) -> None:
@@ -165,7 +202,7 @@ def jumpstart_figure(
     ax = fig.add_subplot()
     _bars(ax, jumpstart, colors)
     ax.set_ylabel("return of the first iteration")
-    ax.set_title(f"{env_title(env)}: jumpstart (± s.e.)", fontsize=9)
+    ax.set_title(f"{env_title(env)}:\njumpstart (± s.e.)", fontsize=9)
     return fig
 
 
@@ -184,8 +221,11 @@ def time_to_threshold_figure(
     ax.set_ylim(0, iterations * 1.05)
     ax.axhline(iterations, color="0.5", linestyle=":", linewidth=1)
     ax.set_ylabel("iterations to reach the threshold")
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True, steps=[1, 2, 5, 10]))
     ax.set_title(
-        f"{env_title(env)}: threshold {threshold:.2f} (never reached = {iterations})", fontsize=9
+        f"{env_title(env)}: iterations to a return of {threshold:.2f}\n"
+        f"(dotted: never reached, counted as {iterations})",
+        fontsize=9,
     )
     return fig
 
@@ -215,6 +255,8 @@ def _cluster_panel(ax: Axes, goals: np.ndarray, clusters: np.ndarray, period: in
     ax.set_xlim(-0.55, 0.55)
     ax.set_ylim(-0.55, 0.55)
     ax.set_aspect("equal")
+    ax.set_xlabel("goal x")
+    ax.set_ylabel("goal y")
     ax.set_title(f"periods 1-{period}: L = {len(np.unique(seen[1]))}", fontsize=9)
 
 
@@ -242,5 +284,6 @@ def cluster_map_figure(
     handles.append(Line2D([], [], linestyle="", marker="+", color="black", label="start"))
     fig.legend(handles=handles, loc="outside right center", title="cluster",
                ncols=1 + len(handles) // 12)  # fmt: skip
-    fig.suptitle(f"{title}: goals coloured by cluster (circle: latest period)", fontsize=9)
+    fig.suptitle(f"{title}: goals coloured by cluster (circle: the panel's latest period)",
+                 fontsize=9, wrap=True)  # fmt: skip
     return fig

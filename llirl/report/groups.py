@@ -203,11 +203,6 @@ def ordered_labels(groups: Iterable[RunGroup]) -> list[str]:
     return sorted(seen, key=lambda label: seen[label])
 
 
-def ordered_envs(groups: Iterable[RunGroup]) -> list[str]:
-    """Environment names in the paper's column order, each once."""
-    return sorted({g.env for g in groups}, key=env_sort_key)
-
-
 #: The longest :func:`slug`: file names stay well under the 255 bytes file systems allow,
 #: with a prefix and a suffix around it.
 MAX_SLUG = 96

@@ -27,10 +27,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from matplotlib.ticker import MaxNLocator
 
 from llirl.report.continual import ContinualMetrics, continual_metrics
 from llirl.report.groups import RunGroup
-from llirl.report.paper import paper_return
+from llirl.report.paper import env_title, paper_return
 from llirl.report.protocol import PROTOCOL_COLUMNS, protocol_cells
 from llirl.report.runs import Run
 
@@ -273,8 +274,8 @@ def profile_figure(scores: dict[str, np.ndarray], colors: dict[str, Any], env: s
     for row, frac in fractions.items():
         ax.plot(taus, frac, label=row, color=colors.get(row))
     ax.set_xlabel("return of a period (mean over its iterations)")
-    ax.set_ylabel("fraction of runs x periods above")
-    ax.set_title(f"{env}: performance profiles")
+    ax.set_ylabel("fraction of (run, period) pairs above")
+    ax.set_title(f"{env_title(env)}: performance profiles", fontsize=9)
     ax.legend()
     return fig
 
@@ -294,14 +295,21 @@ def eval_heatmap(group: RunGroup) -> Any | None:
     info = next(r.eval_info for r in group.runs if r.evals is not None) or {}
     fig = new_figure(width=6.5, height=3.0)
     ax = fig.add_subplot()
-    image = ax.imshow(mean, aspect="auto", interpolation="nearest", cmap="viridis")
+    # tasks and periods both counted from 1, as the run files count them
+    extent = (0.5, shape[1] + 0.5, shape[0] - 0.5, -0.5)
+    image = ax.imshow(mean, aspect="auto", interpolation="nearest", cmap="viridis", extent=extent)
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True, steps=[1, 2, 5, 10]))
     probes = [c for c in info.get("probe_columns", []) if c < shape[1]]
     if probes:
-        ax.axvline(min(probes) - 0.5, color="white", linestyle="--")
+        ax.axvline(min(probes) + 0.5, color="white", linestyle="--")
     periods = info.get("periods", list(range(1, shape[0] + 1)))[: shape[0]]
     ax.set_yticks(range(shape[0]), [str(p) for p in periods])
     ax.set_xlabel("task (order of first visit; probe tasks after the dashed line)")
     ax.set_ylabel("after period")
-    ax.set_title(f"{group.env}, {group.label}\nstart-of-period return, mean of {len(evals)} seeds")
+    ax.set_title(
+        f"{env_title(group.env)}, {group.label}\nstart-of-period return, mean of {len(evals)} "
+        f"seed{'s' if len(evals) > 1 else ''}",
+        fontsize=9,
+    )
     fig.colorbar(image, ax=ax, label="return")
     return fig

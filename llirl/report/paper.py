@@ -92,6 +92,15 @@ TABLE_4 = PaperTable(
 
 PAPER_TABLES: tuple[PaperTable, ...] = (TABLE_2, TABLE_4)
 
+#: The protocol of the paper's runs, ``(T, iterations, episodes)``, per environment: its numbers
+#: are comparable with runs of the same protocol only.
+PAPER_PROTOCOLS: dict[str, tuple[int, int, int]] = {
+    **dict.fromkeys(_NAV, (50, 100, 16)),
+    "locomotion/hopper_vel": (50, 200, 16),
+    "locomotion/halfcheetah_vel": (50, 500, 16),
+    "locomotion/ant_vel": (50, 500, 16),
+}
+
 #: Averages of the outputs the authors' repository ships (navigation Type I only): a second
 #: reference, since the paper's table is better than those outputs for every method.
 AUTHOR_OUTPUTS: dict[str, dict[str, float]] = {

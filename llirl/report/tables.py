@@ -21,9 +21,12 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from llirl.report.metrics import EnvResults, GroupStats
 from llirl.report.paper import (
     AUTHOR_OUTPUTS,
+    PAPER_PROTOCOLS,
     env_title,
     method_sort_key,
     paper_num_clusters,
@@ -156,7 +159,11 @@ def _mean_return_table(results: Sequence[EnvResults]) -> str:
         return _cell(s.mean_return if s else None, mark)
 
     def paper(r: EnvResults, s: GroupStats | None, label: str) -> str:
-        return _num(paper_return(s.group.method, r.env)) if s else ""
+        value = paper_return(s.group.method, r.env) if s else None
+        if value is None or s is None:
+            return ""
+        same = s.group.protocol.values() == PAPER_PROTOCOLS.get(r.env)
+        return _num(value) if same else f"({_num(value)})"
 
     return _wide_table(results, [("{env}", ours), ("paper", paper)])
 
@@ -189,13 +196,39 @@ def _paper_note(results: Sequence[EnvResults]) -> str:
     if tables:
         text += (
             f" paper: {' and '.join(tables)} of {CITATION}, the average return over all "
-            "iterations of one run of T = 50 periods."
+            "iterations of one run of T = 50 periods; in brackets beside a row of another "
+            "protocol than the paper's (T = 50, m = 16; 100 iterations on navigation, 200 on "
+            "Hopper, 500 on HalfCheetah and Ant), where it is not comparable."
         )
     for env, outputs in AUTHOR_OUTPUTS.items():
         if any(r.env == env for r in results):
             shipped = ", ".join(f"{m} {v:.1f}" for m, v in outputs.items())
             text += f" The authors' repository ships outputs for `{env}`; averaged: {shipped}."
     return text
+
+
+def _identical_note(results: Sequence[EnvResults]) -> str:
+    """Names the rows of one environment whose runs gave identical returns, run for run: in a
+    figure their lines lie one on the other, and in a table their numbers are equal, which a
+    reader would otherwise take for a slip."""
+    notes = []
+    for r in results:
+        stats = list(r.stats)
+        for i, a in enumerate(stats):
+            for b in stats[i + 1 :]:
+                ra, rb = a.group.runs, b.group.runs
+                if len(ra) == len(rb) and all(
+                    np.array_equal(x.returns, y.returns, equal_nan=True)
+                    for x, y in zip(ra, rb, strict=True)
+                ):
+                    notes.append(f"{a.group.label} and {b.group.label} on {env_title(r.env)}")
+    if not notes:
+        return ""
+    return (
+        f"Identical returns, run for run (`returns.npy` equal): {'; '.join(notes)}. The methods "
+        "made the same choices in every period (a short run of LLIRL in which every period opens "
+        "a cluster and starts from the policy trained last is CA), so their lines coincide."
+    )
 
 
 def _threshold_note(results: Sequence[EnvResults]) -> str:
@@ -222,7 +255,8 @@ def results_markdown(results: Sequence[EnvResults]) -> str:
         _protocol_note(results),
         "## Mean return",
         _mean_return_table(results),
-        f"{_RETURN_NOTE} {_seed_note(results)} {_paper_note(results)}",
+        f"{_RETURN_NOTE} {_seed_note(results)} {_paper_note(results)} "
+        f"{_identical_note(results)}".rstrip(),
         "## Jumpstart and final return",
         _jumpstart_final_table(results),
         _JUMPSTART_NOTE,

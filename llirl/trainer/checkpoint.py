@@ -222,6 +222,18 @@ def trim_csv_scalars(scalars_dir: Path, first_unfinished_step: int) -> None:
         return
     for path in scalars_dir.rglob("*.csv"):
         lines = path.read_text().splitlines()
-        kept = [ln for ln in lines if ln and float(ln.split(",", 1)[0]) < first_unfinished_step]
+        kept = [
+            ln for ln in lines
+            if ln and (not _is_number(ln.split(",", 1)[0])  # the header row
+                       or float(ln.split(",", 1)[0]) < first_unfinished_step)
+        ]  # fmt: skip
         if len(kept) != len(lines):
             atomic_write_bytes(path, "".join(f"{ln}\n" for ln in kept).encode())
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True

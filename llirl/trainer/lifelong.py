@@ -132,6 +132,8 @@ class LifelongRun:
     resume_command: str | None = None
     #: Checkpoints kept (``checkpoint.keep``): the newest and the ``keep - 1`` before it.
     checkpoint_keep: int = DEFAULT_KEEP
+    #: Called with ``(done, total)`` after each pre-training iteration (a progress bar).
+    on_pretrain: Callable[[int, int], None] | None = None
     _stop_requested: bool = False
     _started_at: float = field(default=0.0, repr=False)
     #: Whether ``run_dir`` holds this run's state only (:meth:`resume` or :meth:`start_over`
@@ -165,7 +167,8 @@ class LifelongRun:
         def count(batch: TensorDictBase) -> None:
             steps[0] += int(as_episodes(batch).get(MASK_KEY).sum())
             iteration[0] += 1
-            if iteration[0] % every == 0 or iteration[0] == iterations:  # the bar waits meanwhile
+            self.pretraining_progress(iteration[0], int(iterations))
+            if iteration[0] % every == 0 or iteration[0] == iterations:
                 log.info("pre-training: %d of %d iterations done, %d env steps", iteration[0],
                          iterations, steps[0])  # fmt: skip
 
@@ -301,6 +304,12 @@ class LifelongRun:
         with hold_run_dir(self.run_dir):
             clear_run_dir(self.run_dir, self.logger, keep_pretraining=keep_pretraining)
         self._dir_ready = True
+
+    def pretraining_progress(self, done: int, total: int) -> None:
+        """Called after each pre-training iteration (Robust's, Adaptive's, MAML's): hands the
+        count to :attr:`on_pretrain` (a progress bar), if one is set."""
+        if self.on_pretrain is not None:
+            self.on_pretrain(done, total)
 
     def request_stop(self) -> None:
         """Asks the run to stop after the current iteration (what SIGINT and SIGTERM do)."""

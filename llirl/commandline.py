@@ -1,0 +1,184 @@
+"""The command line's checks before Hydra runs anything, and its one error style.
+
+Hydra composes the configuration after it has made the run directory, and reports its own errors
+in several lines ending in the ``HYDRA_FULL_ERROR`` hint, with exit status 1. The entry points
+call :func:`precheck` first: it composes every job's configuration the command line asks for (a
+sweep: each swept value once), so that a value of the wrong type, an unknown key, a key added
+with ``+`` that no schema knows, and a value out of range are all refused in one line naming the
+setting, with exit status 2, before any directory exists.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import logging
+import re
+import sys
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+from hydra import compose, initialize_config_dir
+from hydra.core.global_hydra import GlobalHydra
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.core.override_parser.types import Override
+from hydra.errors import HydraException
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+from tqdm.auto import tqdm
+
+from llirl.errors import ConfigError
+
+#: Override keys left to Hydra (its own settings and launchers).
+_HYDRA_PREFIXES = ("hydra.", "hydra/")
+#: YAML's spelling of the infinities, which Hydra's override grammar does not read.
+_YAML_INF = re.compile(r"^([+-]?)\.inf$", re.IGNORECASE)
+_TYPE_NAMES = {"Integer": "an integer", "Float": "a number", "Boolean": "true or false"}
+
+
+def normalize_overrides(overrides: Sequence[str]) -> list[str]:
+    """The overrides with YAML's ``.inf`` / ``-.inf`` written as Hydra reads them (``inf``), so
+    that a value copied from a YAML file works on the command line too."""
+    out = []
+    for item in overrides:
+        key, sep, value = item.partition("=")
+        match = _YAML_INF.match(value) if sep and not key.startswith("-") else None
+        out.append(f"{key}={match.group(1)}inf" if match else item)
+    return out
+
+
+def precheck(overrides: Sequence[str], conf_dir: str | Path, config_name: str) -> list[DictConfig]:
+    """Composes each configuration the overrides ask for and checks what Hydra lets through.
+
+    A sweep (``seed=0,1,2 method=ca,llirl``) is composed once with every swept key at its first
+    value and once more for each further value of each key, which checks every value without
+    composing the whole grid.
+
+    Returns:
+        The composed configurations (without Hydra's node), the first one with the first values.
+
+    Raises:
+        ConfigError: an override cannot be parsed, names no setting, has a value of the wrong
+            type, or adds (``+key=``) a key that no schema of the chosen groups has.
+    """
+    mine = [o for o in overrides if not o.lstrip("+~").startswith(_HYDRA_PREFIXES)]
+    parser, parsed = OverridesParser.create(), []
+    for item in mine:
+        try:
+            parsed += parser.parse_overrides([item])
+        except HydraException as exc:
+            key = item.partition("=")[0].lstrip("+~") or item
+            raise ConfigError(key, f"cannot be read in {item!r}: {_first_line(exc)}") from None
+    configs = []
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(Path(conf_dir).resolve()), version_base="1.3"):
+        for variant in _variants(parsed):
+            cfg = _compose(config_name, variant)
+            check_added_keys(cfg, [o for o in parsed if o.is_add() or o.is_force_add()], conf_dir)
+            configs.append(cfg)
+    GlobalHydra.instance().clear()
+    return configs
+
+
+def _variants(parsed: list[Override]) -> Iterator[list[str]]:
+    """Override lists that between them use every swept value once."""
+    values = [
+        [f"{o.get_key_element()}={v}" for v in o.sweep_string_iterator()]
+        if o.is_sweep_override()
+        else [o.input_line or ""]
+        for o in parsed
+    ]
+    first = [v[0] for v in values]
+    yield first
+    for i, options in enumerate(values):
+        for option in options[1:]:
+            yield [*first[:i], option, *first[i + 1 :]]
+
+
+def _compose(config_name: str, overrides: list[str]) -> DictConfig:
+    try:
+        return compose(config_name, overrides=overrides)
+    except (HydraException, OmegaConfBaseException) as exc:
+        raise _as_config_error(exc) from None
+
+
+def _as_config_error(exc: Exception) -> ConfigError:
+    """Hydra's composition error as one line: the setting, what it expected, what it got."""
+    cause = exc.__cause__ if isinstance(exc.__cause__, OmegaConfBaseException) else exc
+    key = getattr(cause, "full_key", None)
+    text = _first_line(cause)
+    converted = re.match(r"Value '(.*)' of type '\w+' could not be converted to (\w+)", text)
+    if key and converted:
+        value, target = converted.groups()
+        return ConfigError(key, f"expected {_TYPE_NAMES.get(target, target)}, got {value!r}")
+    boolean = re.match(r"Value '(.*)' is not a valid bool", text)
+    if key and boolean:
+        return ConfigError(key, f"expected true or false, got {boolean.group(1)!r}")
+    missing = re.match(r"Key '(.+)' not in '\w+'", text)
+    if key and missing:
+        return ConfigError(key, "no such setting" + _did_you_mean(key, exc))
+    return ConfigError(key or "command line", text)
+
+
+def _first_line(exc: BaseException) -> str:
+    return str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+
+
+def _did_you_mean(key: str, exc: Exception) -> str:
+    """The near known keys, read from the schema of the node the key would land in."""
+    parent, _, name = key.rpartition(".")
+    node = getattr(exc.__cause__, "parent_node", None) or getattr(
+        exc.__cause__, "object_type", None
+    )
+    fields = _schema_fields(node) if node is not None else []
+    close = difflib.get_close_matches(name, fields, n=2, cutoff=0.6)
+    prefix = f"{parent}." if parent else ""
+    return f"; did you mean {' or '.join(prefix + c for c in close)}?" if close else ""
+
+
+def _schema_fields(node: Any) -> list[str]:
+    """The field names of a typed node's dataclass (``[]`` for an untyped one)."""
+    kind = node if isinstance(node, type) else OmegaConf.get_type(node)
+    if kind is None or not dataclasses.is_dataclass(kind):
+        return []
+    return [f.name for f in dataclasses.fields(kind) if not f.name.startswith("_")]
+
+
+def check_added_keys(cfg: DictConfig, added: Sequence[Override], conf_dir: str | Path) -> None:
+    """Refuses ``+key=value`` (and ``++key=value``) where no schema of the chosen groups has
+    ``key``: Hydra adds such a key without complaint, the run never reads it, and the typo ends
+    up in config.yaml as if it had been used. A ``+group=option`` (``+experiment=...``) chooses
+    a config and is not a key."""
+    for override in added:
+        key = override.key_or_group
+        if "/" in key or (Path(conf_dir) / key.replace(".", "/")).is_dir():
+            continue  # a config group chosen with +group=option
+        parent_key, _, name = key.rpartition(".")
+        parent = OmegaConf.select(cfg, parent_key) if parent_key else cfg
+        if not isinstance(parent, DictConfig):
+            continue  # below a value that is not a node: Hydra has refused it already
+        fields = _schema_fields(parent)
+        if not fields and OmegaConf.get_type(parent) is dict:
+            continue  # an untyped node (a free-form dict of settings) takes any key
+        if name in fields:
+            continue
+        close = difflib.get_close_matches(name, fields, n=2, cutoff=0.6)
+        prefix = f"{parent_key}." if parent_key else ""
+        hint = f"; did you mean {' or '.join(prefix + c for c in close)}?" if close else ""
+        raise ConfigError(
+            key,
+            f"no such setting, so +{key}= would be saved but never read{hint} "
+            f"(`python -m pipelines.lifelong --help` lists the settings)",
+        )
+
+
+class ProgressBarHandler(logging.Handler):
+    """A log handler that writes to stderr through tqdm, so that a warning does not print over
+    the progress bar (a plain stream handler would cut the bar's line in two)."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            tqdm.write(self.format(record), file=sys.stderr)
+        except Exception:  # logging must never raise
+            self.handleError(record)
