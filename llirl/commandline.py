@@ -115,7 +115,7 @@ def _as_config_error(exc: Exception) -> ConfigError:
     boolean = re.match(r"Value '(.*)' is not a valid bool", text)
     if key and boolean:
         return ConfigError(key, f"expected true or false, got {boolean.group(1)!r}")
-    missing = re.match(r"Key '(.+)' not in '\w+'", text)
+    missing = re.match(r"Key '(.+)' (?:is )?not in (?:'\w+'|struct)", text)
     if key and missing:
         return ConfigError(key, "no such setting" + _did_you_mean(key, exc))
     return ConfigError(key or "command line", text)
@@ -132,6 +132,8 @@ def _did_you_mean(key: str, exc: Exception) -> str:
         exc.__cause__, "object_type", None
     )
     fields = _schema_fields(node) if node is not None else []
+    if not fields and isinstance(node, DictConfig):  # an untyped node: the keys it has
+        fields = [str(k) for k in node]
     close = difflib.get_close_matches(name, fields, n=2, cutoff=0.6)
     prefix = f"{parent}." if parent else ""
     return f"; did you mean {' or '.join(prefix + c for c in close)}?" if close else ""

@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import logging
 import sys
+from pathlib import Path
 
 import hydra
 from omegaconf import DictConfig
 
+from llirl.commandline import precheck
 from llirl.errors import ConfigError
 from llirl.report import ReportSettings, build_report
 
@@ -31,5 +33,18 @@ def main(cfg: DictConfig) -> None:
     print(f"{report.num_runs} runs; wrote {len(report.files)} files to {report.out}")
 
 
-if __name__ == "__main__":
+def cli() -> None:
+    """Refuses an override Hydra cannot apply (an unknown key, a value it cannot read) in one
+    line with exit status 2, as the settings' own checks do, then hands over to Hydra."""
+    overrides = [a for a in sys.argv[1:] if not a.startswith("-") and "=" in a]
+    if "--help" not in sys.argv and "-h" not in sys.argv:
+        try:
+            precheck(overrides, Path(__file__).resolve().parents[1] / "conf", "report")
+        except ConfigError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            sys.exit(2)
     main()
+
+
+if __name__ == "__main__":
+    cli()

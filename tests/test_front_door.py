@@ -104,3 +104,17 @@ def test_a_run_directory_is_not_replaced_unless_asked(tmp_path):
     assert json.loads((tmp_path / "summary.json").read_text())["seed"] == 1
     log = (tmp_path / "lifelong.log").read_text()
     assert "holds a run that is complete" in log and log.count("mean return") == 2
+
+
+def test_the_report_command_refuses_an_unknown_key_in_one_line(tmp_path):
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    proc = subprocess.run(
+        [sys.executable, "-m", "pipelines.report", f"runs={tmp_path}", "bootstrp=3"],
+        cwd=ROOT, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == "error: bootstrp: no such setting; did you mean bootstrap?"
