@@ -91,14 +91,14 @@ def test_a_hand_built_hook_starts_as_method_llirl_does():
     env and grafts the actor's trunk and ``log_std``, as ``method=llirl`` (``start: compare``,
     ``graft: [trunk, log_std]``); the paper's rule is ``comparison=None, graft=()``, and an
     explorer without a batched env (a callable) has nothing to compare on."""
-    from llirl.methods.llirl import _entries
+    from llirl.methods.llirl import actor_entries
     from llirl.methods.llirl_hooks import PolicyComparison
 
     hook = inference_hook(PolicyLibrary())
     assert isinstance(hook.comparison, PolicyComparison)
     assert hook.comparison.collector.env is hook.explorer.env
     assert hook.comparison.collector.max_steps == 5
-    assert list(hook.graft) == _entries("graft", ["trunk", "log_std"], hook.actor)
+    assert list(hook.graft) == actor_entries("graft", ["trunk", "log_std"], hook.actor)
     assert hook.start_rule == StartRule()
     paper = inference_hook(PolicyLibrary(), comparison=None, graft=())
     assert paper.comparison is None and paper.graft == ()

@@ -199,7 +199,7 @@ class LLIRL(LifelongMethod):
         if self.explore is None:
             self.explore = cast(ExploreMode, run.info.explore)  # refused by the explorer if bad
             explore_key = "env.explore"
-        settings = self._family_settings(run.info)
+        settings = self.family_settings(run.info)
         seed = run.info.seed
         try:
             width = input_dim(kind, env.obs_dim, env.act_dim, getattr(env, "reward_input_dim", 0))
@@ -210,7 +210,7 @@ class LLIRL(LifelongMethod):
         self.mixture = self.family(*dims, generator=models, device=env.device, **settings)
         self.library = PolicyLibrary(
             keep_optimizer_state=self.keep_optimizer_state,
-            shared=_entries("shared", self.shared, run.actor),
+            shared=actor_entries("shared", self.shared, run.actor),
         )
         uniform = UniformPolicy(
             env.action_low, env.action_high, env.act_dim, generator=run.generators["explore"]
@@ -241,7 +241,7 @@ class LLIRL(LifelongMethod):
                 generator=make_generator(seed, "compare", env.device),
                 make_env=lambda rows: run.make_env(rows, torch.Generator()),
             ),
-            graft=_entries("graft", self.graft, run.actor),
+            graft=actor_entries("graft", self.graft, run.actor),
             optimizer=run.optimizer,
             state=run.state,
             generator=make_generator(seed, "library", env.device),
@@ -249,7 +249,7 @@ class LLIRL(LifelongMethod):
         )
         self.write_back = PolicyWriteBackHook(self.library, run.actor, run.optimizer)
 
-    def _family_settings(self, info: RunInfo) -> dict[str, Any]:
+    def family_settings(self, info: RunInfo) -> dict[str, Any]:
         """The mixture's settings, with those the family leaves to the env config filled in."""
         settings = dict(self.mixture_settings)
         for name in ENV_MIXTURE_SETTINGS:
@@ -340,7 +340,7 @@ def env_explorer(env: Any, generator: torch.Generator, key: str) -> Any:
     return factory(generator)
 
 
-def _entries(setting: str, names: list[str], actor: torch.nn.Module) -> list[str]:
+def actor_entries(setting: str, names: list[str], actor: torch.nn.Module) -> list[str]:
     """The actor entries ``method.<setting>`` names, the alias ``"trunk"`` replaced by the
     actor's own list (``trunk()``: every layer but the output layer, for
     :class:`~llirl.policies.GaussianMLPActor`); names that match nothing are refused."""
