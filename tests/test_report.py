@@ -207,7 +207,8 @@ def test_a_long_slug_is_cut_and_stays_unique():
     first, second = "llirl (" + "x=1, " * 60 + "y=1)", "llirl (" + "x=1, " * 60 + "y=2)"
     assert len(slug(first)) <= MAX_SLUG and len(slug(second)) <= MAX_SLUG
     assert slug(first) != slug(second)
-    assert slug("llirl (zeta=0.5)") == "llirl_zeta=0.5"
+    assert slug("llirl (zeta=0.5)") == "llirl_zeta-0.5"
+    assert slug("llirl (zeta=0.5, window=2)") == "llirl_zeta-0.5_window-2"
 
 
 def test_bootstrap_bands_are_reproducible_with_a_seed():

@@ -209,9 +209,11 @@ MAX_SLUG = 96
 
 
 def slug(text: str) -> str:
-    """A file-name-safe form of a label or an environment name; a long one (a row that differs
-    in many settings) is cut and ends in a hash of the whole text, so it stays unique."""
-    out = re.sub(r"[^A-Za-z0-9.=-]+", "_", text).strip("_")
+    """A file-name-safe form of a label or an environment name (letters, digits, ``.``, ``-``
+    and ``_``: ``llirl (zeta=0.5)`` is ``llirl_zeta-0.5``, no ``=`` or ``,`` that a shell or a
+    LaTeX include would trip on); a long one (a row that differs in many settings) is cut and
+    ends in a hash of the whole text, so it stays unique."""
+    out = re.sub(r"[^A-Za-z0-9.-]+", "_", text.replace("=", "-")).strip("_")
     if len(out) <= MAX_SLUG:
         return out
     digest = hashlib.sha1(text.encode()).hexdigest()[:10]
