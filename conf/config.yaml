@@ -22,6 +22,8 @@ eval:
   every: 10                   # evaluate the method's period start on every task seen so far and on
                               # the probe tasks after every 10th period (and the last); 0: off
   probe: 5                    # probe tasks, drawn once from the task distribution (never in the sequence)
+  tasks: 50                   # evaluate at most this many of the tasks seen (a fixed random sample of
+                              # them; null: all), so that an evaluation's cost stays bounded
   episodes: null              # episodes per evaluated task; null: train.episodes (one batch)
 
 policy:

@@ -113,6 +113,8 @@ def validate_run_config(cfg: DictConfig) -> None:
     _validate_schedule(cfg)
     check_range(cfg, "eval.every", lambda v: v >= 0, ">= 0 (0: off)", integer=True, optional=True)
     check_range(cfg, "eval.probe", lambda v: v >= 0, ">= 0", integer=True, optional=True)
+    check_range(cfg, "eval.tasks", lambda v: v >= 1, ">= 1 (or null: all)", integer=True,
+                optional=True)  # fmt: skip
     check_range(cfg, "eval.episodes", lambda v: v >= 1, ">= 1 (or null)", integer=True,
                 optional=True)  # fmt: skip
     check_range(cfg, "checkpoint.keep", lambda v: v >= 1, ">= 1 (the newest checkpoint and the "

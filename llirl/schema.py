@@ -31,6 +31,7 @@ class ScheduleSchema(SequenceSpec):
 class EvalSchema:
     every: int = 10
     probe: int = 5
+    tasks: Optional[int] = 50  # noqa: UP045
     episodes: Optional[int] = None  # noqa: UP045
 
 

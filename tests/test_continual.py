@@ -264,3 +264,28 @@ def test_the_aggregates_are_rliables():
     p = improvement(scores["b"], scores["a"], reps=300, seed=3)
     assert p.point == pytest.approx(metrics.probability_of_improvement(scores["b"], scores["a"]))
     assert p.point > 0.5
+
+
+def test_evaluation_of_a_bounded_sample_of_the_tasks_seen(tmp_path):
+    """``eval.tasks``: at most that many seen tasks an evaluation, a sample that is the same
+    from evaluation to evaluation (a task leaves it only for one seen later); the learning is
+    the same, and forgetting is measured on the tasks the last evaluation measured."""
+    iid = [*TINY[1:], "method=ca", "schedule.num_periods=6", "eval.every=2", "eval.probe=1"]
+    runs = {}
+    for tasks in ("null", "2"):
+        run_dir = tmp_path / tasks
+        build_run(compose_config(*iid, f"eval.tasks={tasks}"), run_dir).train()
+        runs[tasks] = run_dir
+    assert np.array_equal(np.load(runs["null"] / "returns.npy"), np.load(runs["2"] / "returns.npy"))
+    full, sampled = np.load(runs["null"] / "eval.npy"), np.load(runs["2"] / "eval.npy")
+    info = json.loads((runs["2"] / "eval.json").read_text())
+    assert info["max_tasks"] == 2 and full.shape == sampled.shape == (3, 6 + 1)
+    assert [int(np.isfinite(r[:6]).sum()) for r in full] == [2, 4, 6]
+    assert [int(np.isfinite(r[:6]).sum()) for r in sampled] == [2, 2, 2]
+    assert np.isfinite(sampled[:, 6]).all()  # the probes are always evaluated
+    chosen = [set(np.flatnonzero(np.isfinite(r[:6]))) for r in sampled]
+    for e in range(1, len(chosen)):  # a reservoir: a task that left it never comes back
+        left = chosen[e - 1] - chosen[e]
+        assert not any(left & later for later in chosen[e:])
+    last = sorted(chosen[-1])
+    assert forgetting(sampled, range(6)) == forgetting(sampled, last)

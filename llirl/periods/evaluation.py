@@ -60,6 +60,11 @@ def distinct_tasks(
     return tasks[first].clone(), [column[int(x)] for x in labels.tolist()]
 
 
+#: The seed of the tasks' sampling priorities (``max_tasks``): fixed, since the sample must not
+#: depend on anything but the task order.
+EVAL_SAMPLE_SEED = 20_211_031
+
+
 class EvaluationHook(TrainerHookBase):
     """Periodic evaluation of the method's period start on seen and probe tasks.
 
@@ -75,6 +80,11 @@ class EvaluationHook(TrainerHookBase):
         labels: the sequence's task labels ``[T]`` (periods with one label share a column).
         probe: the probe tasks ``[P, d]`` (not in the sequence).
         every: evaluate after every ``every``-th period (and after the last one).
+        max_tasks: evaluate at most this many of the tasks seen (``None``: all of them): a
+            uniform sample of the tasks seen so far, the same one from evaluation to evaluation
+            (each task has a fixed random priority; the ``max_tasks`` seen tasks of lowest
+            priority are evaluated, a reservoir sample), so that an evaluation's cost stays
+            bounded however long the run; the probes are always evaluated.
         episodes: episodes per evaluated task (``None``: one batch of the env's rows).
         generator: the hook's random stream (exploration and action noise).
         env_generator: the evaluation env's random initial states (``make_env``'s argument;
@@ -93,6 +103,7 @@ class EvaluationHook(TrainerHookBase):
         labels: torch.Tensor | None = None,
         probe: torch.Tensor | None = None,
         every: int = 10,
+        max_tasks: int | None = None,
         episodes: int | None = None,
         generator: torch.Generator | None = None,
         env_generator: torch.Generator | None = None,
@@ -100,12 +111,20 @@ class EvaluationHook(TrainerHookBase):
     ) -> None:
         if int(every) < 1:
             raise ValueError(f"every must be >= 1, got {every}")
+        if max_tasks is not None and int(max_tasks) < 1:
+            raise ValueError(f"max_tasks must be >= 1 or None, got {max_tasks}")
         self.state, self.actor, self.choose = state, actor, choose
         self.seen_tasks, self.columns = distinct_tasks(tasks, labels)
         self.labels = None if labels is None else labels.tolist()
         self.probe = probe if probe is not None else tasks.new_zeros(0, tasks.shape[1])
         self.every, self.episodes, self.run_dir = int(every), episodes, run_dir
         self.generator = generator if generator is not None else torch.Generator().manual_seed(0)
+        self.max_tasks = None if max_tasks is None else int(max_tasks)
+        #: each seen task's fixed priority in the sample (drawn from a stream of its own, so
+        #: the hook's generator, and every evaluated number, is the same with or without one)
+        self.priority = torch.rand(
+            self.seen_tasks.shape[0], generator=torch.Generator().manual_seed(EVAL_SAMPLE_SEED)
+        ).tolist()
         all_tasks = torch.cat([self.seen_tasks, self.probe])
         self.schedule = TaskSchedule(all_tasks)
         self.env_generator = env_generator if env_generator is not None else self.generator
@@ -168,8 +187,9 @@ class EvaluationHook(TrainerHookBase):
             ]
         row = [math.nan] * self.num_columns
         answers: dict[str, Any] = {}
+        chosen = self.sample(seen)
         for column in range(self.num_columns):
-            if column < first_probe and column not in seen:
+            if column < first_probe and column not in chosen:
                 continue
             row[column], answers[str(column)] = self._return_on(column)
         self.rows.append(row)
@@ -179,6 +199,12 @@ class EvaluationHook(TrainerHookBase):
         self.task_evaluations += len(answers)
         return row
 
+    def sample(self, seen: set[int]) -> set[int]:
+        """The seen columns evaluated: all of them, or the ``max_tasks`` of lowest priority."""
+        if self.max_tasks is None or len(seen) <= self.max_tasks:
+            return seen
+        return set(sorted(seen, key=lambda j: self.priority[j])[: self.max_tasks])
+
     # ----------------------------------------------------------------------------- files
     def info(self) -> dict[str, Any]:
         seen = int(self.seen_tasks.shape[0])
@@ -186,6 +212,7 @@ class EvaluationHook(TrainerHookBase):
             "periods": [r["period"] for r in self.records],
             "tasks": self.seen_tasks.tolist() + self.probe.tolist(),
             "probe_columns": list(range(seen, self.num_columns)),
+            "max_tasks": self.max_tasks,
             "period_columns": self.columns,
             "labels": self.labels,
             "answers": [r["answers"] for r in self.records],

@@ -31,11 +31,17 @@ import numpy as np
 from sklearn.metrics import adjusted_rand_score, normalized_mutual_info_score
 
 
+def _in_last(evals: np.ndarray, columns: Sequence[int]) -> list[int]:
+    """The columns the last evaluation measured: all seen tasks, or (``eval.tasks``) the sample
+    of them it evaluated; a task that left the sample has no last value to compare."""
+    return [j for j in columns if evals.shape[0] and np.isfinite(evals[-1, j])]
+
+
 def forgetting(evals: np.ndarray, columns: Sequence[int]) -> float | None:
-    """Mean over ``columns`` evaluated at least twice of ``max earlier - last``; ``None`` if
-    no column qualifies."""
+    """Mean over ``columns`` evaluated at least twice, the last time by the last evaluation, of
+    ``max earlier - last``; ``None`` if no column qualifies."""
     values = []
-    for j in columns:
+    for j in _in_last(evals, columns):
         seen = evals[np.isfinite(evals[:, j]), j]
         if seen.size >= 2:
             values.append(float(seen[:-1].max() - seen[-1]))
@@ -43,9 +49,10 @@ def forgetting(evals: np.ndarray, columns: Sequence[int]) -> float | None:
 
 
 def backward_transfer(evals: np.ndarray, columns: Sequence[int]) -> float | None:
-    """Mean over ``columns`` evaluated at least twice of ``last - first``."""
+    """Mean over ``columns`` evaluated at least twice, the last time by the last evaluation, of
+    ``last - first``."""
     values = []
-    for j in columns:
+    for j in _in_last(evals, columns):
         seen = evals[np.isfinite(evals[:, j]), j]
         if seen.size >= 2:
             values.append(float(seen[-1] - seen[0]))

@@ -310,6 +310,7 @@ def build_evaluation(run: LifelongRun) -> EvaluationHook | None:
         labels=run.labels,
         probe=probe,
         every=every,
+        max_tasks=None if cfg.eval.get("tasks") is None else int(cfg.eval.tasks),
         episodes=None if episodes is None else int(episodes),
         generator=make_generator(seed, "eval", device),
         env_generator=make_generator(seed, "eval"),
