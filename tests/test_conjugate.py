@@ -383,3 +383,34 @@ def test_a_revisit_within_the_resolution_is_kept_and_a_change_beyond_it_opens_wh
 def test_resolution_is_checked():
     with pytest.raises(ValueError, match="resolution"):
         EnvModelMixture(2, 1, resolution=-0.1)
+
+
+def _distinct_periods(num: int, seed: int = 0):
+    """``num`` periods of 400 samples, each of a function of its own."""
+    g = torch.Generator().manual_seed(seed)
+    for _ in range(num):
+        x = torch.rand(400, 3, generator=g) * 2 - 1
+        y = torch.tanh(x @ torch.randn(3, 1, generator=g)) + 0.01 * torch.randn(400, 1, generator=g)
+        yield x, y, torch.arange(400) // 100
+
+
+@pytest.mark.parametrize("resolution", [0.0, 0.15])
+def test_the_candidate_screen_chooses_as_every_cluster_does(resolution):
+    """Past ``candidates`` clusters only the nearest get the exact evidence: the same clusters
+    as with every cluster judged, the others' log-likelihood -inf; up to ``candidates``
+    clusters nothing changes, bit for bit."""
+    runs = {}
+    for candidates in (0, 3, 64):
+        m = EnvModelMixture(3, 1, generator=torch.Generator().manual_seed(1),
+                            resolution=resolution, candidates=candidates)  # fmt: skip
+        runs[candidates] = [m.infer(x, y, e) for x, y, e in _distinct_periods(12)]
+    clusters = {c: [r.cluster for r in rs] for c, rs in runs.items()}
+    assert clusters[3] == clusters[0] and max(clusters[0]) >= 6  # screened from period 5 on
+    last = runs[3][-1].log_likelihood
+    assert sum(math.isinf(v) for v in last[:-1]) == len(last) - 1 - 3  # only 3 judged exactly
+    assert [r.log_likelihood for r in runs[64]] == [r.log_likelihood for r in runs[0]]
+
+
+def test_candidates_is_checked():
+    with pytest.raises(ValueError, match="candidates"):
+        EnvModelMixture(2, 1, candidates=-1)

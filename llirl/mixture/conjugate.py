@@ -152,6 +152,14 @@ class EnvModelMixture(MixtureBase):
             such cluster, whatever the exact evidence says, which any difference at all makes
             decisive once the model predicts well; beyond it the exact evidence judges.
             ``0``: the exact evidence alone (the paper's rule). Defaults to ``0.15``.
+        candidates: with more clusters than this, the exact evidence (a Cholesky factor of
+            an ``F x F`` matrix per cluster, most of an inference's cost) is computed for the
+            ``candidates`` clusters nearest the period (:meth:`distance`, a product per
+            cluster: twenty times cheaper) and the others get none (log-likelihood ``-inf``):
+            the cost of a period no longer grows with the library past this size. The
+            distances, the coarsened evidence and the effective-sample correction still see
+            every cluster. ``0``: every cluster, always. Defaults to ``64``, above the clusters
+            of any 50-period run measured, which are therefore unchanged.
         normalise: inputs and targets scaled by the first period's statistics. Defaults to
             ``True``.
         generator: draws the random features.
@@ -184,6 +192,7 @@ class EnvModelMixture(MixtureBase):
         min_sigma: float = 0.05,
         noise_dof: float | None = 4.0,
         resolution: float = 0.15,
+        candidates: int = 64,
         normalise: bool = True,
         generator: torch.Generator | None = None,
         device: str | torch.device = "cpu",
@@ -193,8 +202,10 @@ class EnvModelMixture(MixtureBase):
                          device=device)  # fmt: skip
         check_settings(lengthscale=lengthscale, prior_precision=prior_precision,
                        min_sigma=min_sigma, noise_dof=noise_dof,
-                       num_features=num_features, resolution=resolution)  # fmt: skip
+                       num_features=num_features, resolution=resolution,
+                       candidates=candidates)  # fmt: skip
         self.resolution = float(resolution)
+        self.candidates = int(candidates)
         self.choose_lengthscale = lengthscale is None
         self.choose_precision = prior_precision is None
         self.prior_precision = 1.0 if prior_precision is None else float(prior_precision)
@@ -377,18 +388,27 @@ class EnvModelMixture(MixtureBase):
 
     def _predictive(
         self, stats: tuple[torch.Tensor, ...]
-    ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
-        """``log p(D | cluster l)`` for the existing clusters and a new one, ``[L + 1]``, and
-        the period's own posterior-mean fit ``(weights, noise variance)``, the new cluster's."""
+    ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor], torch.Tensor]:
+        """``log p(D | cluster l)`` for the existing clusters and a new one, ``[L + 1]``, the
+        period's own posterior-mean fit ``(weights, noise variance)``, the new cluster's, and
+        each cluster's :meth:`distance` from it ``[L]``. Past ``candidates`` clusters, only the
+        nearest have an exact evidence; the others' is ``-inf``."""
         n, gram, cross, square = stats
         new, own_mean, own_variance = self._posterior(n, gram, cross, square)
         if not self.num_clusters:
-            return new.view(1), (own_mean, own_variance)
-        joint_gram = self._scratch(self.num_clusters)
-        torch.add(self.gram, gram, out=joint_gram)
-        joint, _, _ = self._posterior(self.count + n, joint_gram, self.cross + cross,
-                                      self.square + square, scratch=True)  # fmt: skip
-        return torch.cat([joint - self.evidence, new.view(1)]), (own_mean, own_variance)
+            return new.view(1), (own_mean, own_variance), gram.new_zeros(0)
+        distance = self.distance(gram, own_mean)
+        keep: slice | torch.Tensor = slice(None)
+        if 0 < self.candidates < self.num_clusters:
+            keep = torch.topk(distance, self.candidates, largest=False).indices.sort().values
+        joint_gram = self._scratch(self.num_clusters if isinstance(keep, slice) else len(keep))
+        torch.add(self.gram[keep], gram, out=joint_gram)
+        joint, _, _ = self._posterior(self.count[keep] + n, joint_gram, self.cross[keep] + cross,
+                                      self.square[keep] + square, scratch=True)  # fmt: skip
+        raw = joint - self.evidence[keep]
+        if not isinstance(keep, slice):
+            raw = raw.new_full((self.num_clusters,), -math.inf).index_copy(0, keep, raw)
+        return torch.cat([raw, new.view(1)]), (own_mean, own_variance), distance
 
     def _scratch(self, clusters: int) -> torch.Tensor:
         """A ``[clusters, F, F]`` work buffer for the joint statistics, kept between periods
@@ -429,7 +449,7 @@ class EnvModelMixture(MixtureBase):
 
     def _in_units(
         self,
-        predictive: tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]],
+        predictive: tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor], torch.Tensor],
         phi: torch.Tensor,
         yn: torch.Tensor,
         episodes: torch.Tensor | None,
@@ -449,7 +469,7 @@ class EnvModelMixture(MixtureBase):
         look less correlated lost to a new cluster (measured: 3 of 6 seeds of four recurring
         goal sites split a site at zeta 1e-30, against none).
         """
-        raw, own = predictive
+        raw, own, _ = predictive
         if self.likelihood_mode != "ess":
             return raw * self._scale(phi.shape[0], episodes), None
         per_sample = self._per_sample(phi, yn, own, weight)
@@ -513,7 +533,7 @@ class EnvModelMixture(MixtureBase):
         exact, times = self._in_units(predictive, phi, yn, episodes, weight)
         if self.resolution <= 0:
             return exact, times, None
-        distance = self.distance(stats[1], predictive[1][0]) / self.resolution
+        distance = predictive[2] / self.resolution
         if bool((distance <= 1.0).any()):
             return self._coarsened(distance), times, distance
         return exact, times, distance
