@@ -48,7 +48,6 @@ from llirl.policies.gaussian import UniformPolicy
 from llirl.rundir import CLUSTERS_FILE, strict_json
 from llirl.seeding import make_generator
 
-RECORDS_FILE = CLUSTERS_FILE
 #: The mixture families by name (``LLIRL(mixture=...)``); the config builds its own from the
 #: ``method/mixture`` group (``conf/method/mixture/<name>.yaml``).
 MIXTURE_FAMILIES: dict[str, Callable[..., MixtureBase]] = {
@@ -292,7 +291,7 @@ class LLIRL(LifelongMethod):
     def _record(self, period: int, result: InferenceResult, record: dict[str, Any]) -> None:
         run = self.run
         self.records.append(record)
-        with open(run.run_dir / RECORDS_FILE, "a") as f:
+        with open(run.run_dir / CLUSTERS_FILE, "a") as f:
             f.write(strict_json(record) + "\n")
         if run.logger is not None:
             metrics = {
@@ -316,7 +315,7 @@ class LLIRL(LifelongMethod):
         self.records = list(state["records"])
         # The records file may hold a line of the period the run was interrupted in.
         text = "".join(strict_json(r) + "\n" for r in self.records)
-        (self.run.run_dir / RECORDS_FILE).write_text(text)
+        (self.run.run_dir / CLUSTERS_FILE).write_text(text)
 
     def summary(self) -> dict[str, Any]:
         done = self.run.state.periods_done

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 from llirl._lazy import lazy_exports
 
 if TYPE_CHECKING:
-    from llirl.mixture.conjugate import ConjugateEnvMixture, EnvModelMixture, RandomFeatures
+    from llirl.mixture.conjugate import EnvModelMixture, RandomFeatures
     from llirl.mixture.crp import CRPPrior
     from llirl.mixture.loss import MixtureMStepLoss
     from llirl.mixture.mixture import InferenceResult, Mixture, MixtureBase, ScoreResult
@@ -19,7 +19,6 @@ if TYPE_CHECKING:
 
 _EXPORTS = {
     "CRPPrior": "llirl.mixture.crp",
-    "ConjugateEnvMixture": "llirl.mixture.conjugate",
     "EnvModel": "llirl.mixture.models",
     "EnvModelMixture": "llirl.mixture.conjugate",
     "InferenceResult": "llirl.mixture.mixture",
@@ -36,7 +35,6 @@ _EXPORTS = {
 __all__ = [
     "MODEL_KINDS",
     "CRPPrior",
-    "ConjugateEnvMixture",
     "EnvModel",
     "EnvModelMixture",
     "InferenceResult",

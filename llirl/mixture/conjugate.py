@@ -738,7 +738,4 @@ class EnvModelMixture(MixtureBase):
         self.prior_precision = float(state["prior_precision"])
 
 
-#: The name this mixture had before it became the default ``EnvModelMixture`` (0.1.0 code).
-ConjugateEnvMixture = EnvModelMixture
-
-__all__ = ["ConjugateEnvMixture", "EnvModelMixture", "RandomFeatures"]
+__all__ = ["EnvModelMixture", "RandomFeatures"]
