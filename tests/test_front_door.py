@@ -118,3 +118,16 @@ def test_the_report_command_refuses_an_unknown_key_in_one_line(tmp_path):
     )  # fmt: skip
     assert proc.returncode == 2
     assert proc.stderr.strip() == "error: bootstrp: no such setting; did you mean bootstrap?"
+
+
+def test_each_inference_record_says_how_near_the_other_decision_was(tmp_path):
+    from llirl.trainer import build_run
+    from tests.conftest import compose_config
+
+    cfg = compose_config(*TINY, "eval.every=0", "schedule=recurring", "schedule.num_tasks=2",
+                         "schedule.num_periods=4")  # fmt: skip
+    build_run(cfg, tmp_path).train()
+    records = [json.loads(line) for line in (tmp_path / "clusters.jsonl").read_text().splitlines()]
+    assert records[0]["new_cluster_lead"] is None and records[0]["new_cluster_needs"] is None
+    for r in records[1:]:  # a new cluster exactly when its lead exceeds what the prior asks
+        assert r["expanded"] == (r["new_cluster_lead"] > r["new_cluster_needs"])
