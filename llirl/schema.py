@@ -143,6 +143,7 @@ class LLIRLSchema:
     explore: Optional[str] = MISSING  # noqa: UP045
     new_policy_init: str = MISSING
     start: str = MISSING
+    start_margin: float = MISSING
     keep_optimizer_state: bool = MISSING
     shared: list[str] = MISSING
     graft: list[str] = MISSING

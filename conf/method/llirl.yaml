@@ -25,6 +25,8 @@ explore: null                 # exploration's behaviour policy: uniform (the pap
 new_policy_init: from_best    # a new cluster's policy: from_best | from_last | random
 start: compare                # cluster: start each period from the cluster's policy (the paper);
                               # compare: one batch with it and one with the last-trained policy, start from the better
+start_margin: 1.0             # compare: a candidate replaces the running policy when its mean return is higher by
+                              # more than this many standard errors of the paired difference (0: any higher mean)
 keep_optimizer_state: true    # keep the learner's optimiser state per cluster
 shared: []                    # actor entries every cluster shares (names or module prefixes): [] keeps whole
                               # policies apart (the paper); e.g. [log_std] or [mean_net.0, mean_net.2, log_std]

@@ -38,6 +38,7 @@ from llirl.methods.llirl_hooks import (
     PolicyWriteBackHook,
     exploration_windows,
 )
+from llirl.methods.start_rule import StartRule
 from llirl.mixture.conjugate import EnvModelMixture
 from llirl.mixture.mixture import InferenceResult, MixtureBase
 from llirl.mixture.mlp import MLPEnvMixture
@@ -121,6 +122,9 @@ class LLIRL(LifelongMethod):
         start: ``"cluster"`` (the paper: every period starts from the chosen cluster's policy)
             or ``"compare"`` (one batch with it and one with the policy trained last; the period
             starts from the better; see :class:`PolicyComparison`).
+        start_margin: with ``start="compare"``, a candidate replaces the running policy when
+            its mean return is higher by more than this many standard errors of the paired
+            difference (see :class:`~llirl.methods.start_rule.StartRule`).
         keep_optimizer_state: keep the learner's optimiser state per cluster.
         shared: entries of the actor's ``state_dict`` (names or module prefixes) that every
             cluster shares instead of keeping its own (see :class:`PolicyLibrary`): ``[]`` (the
@@ -152,6 +156,7 @@ class LLIRL(LifelongMethod):
         explore: ExploreMode | None = None,
         new_policy_init: NewPolicyInit = "from_best",
         start: StartMode = "compare",
+        start_margin: float = 1.0,
         keep_optimizer_state: bool = True,
         shared: Sequence[str] = (),
         graft: Sequence[str] = ("trunk", "log_std"),
@@ -183,6 +188,7 @@ class LLIRL(LifelongMethod):
         self.explore: ExploreMode | None = explore
         self.new_policy_init = new_policy_init
         self.start = start
+        self.start_rule = StartRule(margin=float(start_margin))
         self.keep_optimizer_state = bool(keep_optimizer_state)
         self.shared, self.graft = as_names(shared, "shared"), as_names(graft, "graft")
         self.records: list[dict[str, Any]] = []
@@ -241,6 +247,7 @@ class LLIRL(LifelongMethod):
                 make_env=lambda rows: run.make_env(rows, torch.Generator()),
             ),
             graft=actor_entries("graft", self.graft, run.actor),
+            start_rule=self.start_rule,
             optimizer=run.optimizer,
             state=run.state,
             generator=make_generator(seed, "library", env.device),

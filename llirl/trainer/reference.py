@@ -220,6 +220,6 @@ def _build(cfg: DictConfig) -> _Pieces:
         batches=method.explore_episodes or info.explore_episodes,
         bounds=(float(env.action_low), float(env.action_high)), mixture=mixture,
         library=library, explorer=EpisodeCollector(world, behaviour), compare=compare,
-        graft=actor_entries("graft", method.graft, actor), rule=StartRule(),
+        graft=actor_entries("graft", method.graft, actor), rule=method.start_rule,
         fresh=make_generator(seed, "library", device),
     )  # fmt: skip
