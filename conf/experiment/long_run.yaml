@@ -2,9 +2,9 @@
 # A long life: LLIRL over 1,000 i.i.d. Type I goals, one policy iteration a period, so that the
 # per-period machinery (exploration, inference, evaluation, checkpoint) is what is measured.
 # Every other setting is the default (continual evaluation included).
-#   python -m pipelines.lifelong +experiment=long_run
-# The run lands in outputs/long_run/<date>_<time>/; its time/period_s log and checkpoint sizes
-# are what docs/results.md's long-run section reads.
+#   python -m pipelines.lifelong +experiment=long_run          # one run, outputs/long_run/...
+#   python -m pipelines.lifelong -m +experiment=long_run seed=0,1,2   # seeds, multirun/long_run/...
+# Its time/period_s log and checkpoint sizes are what docs/results.md's long-run section reads.
 defaults:
   - override /env: navigation/goal
   - override /method: llirl
@@ -19,3 +19,9 @@ train:
 hydra:
   run:
     dir: outputs/${hydra.runtime.choices.experiment}/${now:%Y-%m-%d_%H-%M-%S}
+  sweeper:
+    params:
+      seed: "0"
+  sweep:
+    dir: multirun/${hydra.runtime.choices.experiment}/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: seed_${seed}
