@@ -3,7 +3,7 @@
 # per-period machinery (exploration, inference, evaluation, checkpoint) is what is measured.
 # Every other setting is the default (continual evaluation included).
 #   python -m pipelines.lifelong +experiment=long_run          # one run, outputs/long_run/...
-#   python -m pipelines.lifelong -m +experiment=long_run seed=0,1,2   # seeds, multirun/long_run/...
+#   python -m pipelines.lifelong -m +experiment=long_run     # seeds 0 and 1, multirun/long_run/...
 # Its time/period_s log and checkpoint sizes are what docs/results.md's long-run section reads.
 defaults:
   - override /env: navigation/goal
@@ -21,7 +21,7 @@ hydra:
     dir: outputs/${hydra.runtime.choices.experiment}/${now:%Y-%m-%d_%H-%M-%S}
   sweeper:
     params:
-      seed: "0"
+      seed: 0,1                 # -m: two lives; without -m: one, seed 0
   sweep:
     dir: multirun/${hydra.runtime.choices.experiment}/${now:%Y-%m-%d_%H-%M-%S}
     subdir: seed_${seed}
