@@ -92,7 +92,7 @@ def test_a_hand_built_hook_starts_as_method_llirl_does():
     ``graft: [trunk, log_std]``); the paper's rule is ``comparison=None, graft=()``, and an
     explorer without a batched env (a callable) has nothing to compare on."""
     from llirl.methods.llirl import actor_entries
-    from llirl.methods.llirl_hooks import PolicyComparison
+    from llirl.methods.start_rule import PolicyComparison
 
     hook = inference_hook(PolicyLibrary())
     assert isinstance(hook.comparison, PolicyComparison)

@@ -407,7 +407,7 @@ def test_the_candidates_run_on_common_random_numbers():
     initial states), on navigation and on a MuJoCo env whose initial states are random; the
     next comparison draws new numbers, and the global stream is left where it was."""
     from llirl.envs import LocomotionEnv
-    from llirl.methods.llirl_hooks import PolicyComparison
+    from llirl.methods.start_rule import PolicyComparison
 
     hopper = LocomotionEnv("hopper", batch_size=4, horizon=8,
                            generator=torch.Generator().manual_seed(3))  # fmt: skip
@@ -432,7 +432,7 @@ def test_candidates_side_by_side_return_what_one_batch_each_returns(name):
     the global stream left where one batch each leaves them (Hopper's initial states are
     random, navigation's puddles block steps); a candidate count never seen builds its env."""
     from llirl.envs import LocomotionEnv
-    from llirl.methods.llirl_hooks import PolicyComparison
+    from llirl.methods.start_rule import PolicyComparison
 
     def make(rows: int, seed: int = 3):
         if name == "hopper":

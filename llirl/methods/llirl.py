@@ -31,18 +31,12 @@ from llirl.collectors.episodes import EpisodeCollector
 from llirl.errors import ConfigError
 from llirl.methods.base import LifelongMethod, RunContext, RunInfo
 from llirl.methods.library import PolicyLibrary, as_names, check_entries
-from llirl.methods.llirl_hooks import (
-    ClusterInferenceHook,
-    NewPolicyInit,
-    PolicyComparison,
-    PolicyWriteBackHook,
-    exploration_windows,
-)
-from llirl.methods.start_rule import StartRule
+from llirl.methods.llirl_hooks import ClusterInferenceHook, NewPolicyInit, PolicyWriteBackHook
+from llirl.methods.start_rule import PolicyComparison, StartRule
 from llirl.mixture.conjugate import EnvModelMixture
 from llirl.mixture.mixture import InferenceResult, MixtureBase
 from llirl.mixture.mlp import MLPEnvMixture
-from llirl.mixture.models import check_model, input_dim, output_dim
+from llirl.mixture.windows import check_model, exploration_windows, input_dim, output_dim
 from llirl.periods import metrics as names
 from llirl.policies.exploration import ExplorationPolicy
 from llirl.policies.gaussian import UniformPolicy
@@ -238,14 +232,7 @@ class LLIRL(LifelongMethod):
             new_policy_init=self.new_policy_init,
             action_bounds=(float(env.action_low), float(env.action_high)),
             state_change=self.state_change,
-            comparison=None
-            if self.start == "cluster"
-            else PolicyComparison(
-                run.env,
-                run.actor,
-                generator=make_generator(seed, "compare", env.device),
-                make_env=lambda rows: run.make_env(rows, torch.Generator()),
-            ),
+            comparison=self._comparison(run),
             graft=actor_entries("graft", self.graft, run.actor),
             start_rule=self.start_rule,
             optimizer=run.optimizer,
@@ -254,6 +241,18 @@ class LLIRL(LifelongMethod):
             on_result=self._record,
         )
         self.write_back = PolicyWriteBackHook(self.library, run.actor, run.optimizer)
+
+    def _comparison(self, run: RunContext) -> PolicyComparison | None:
+        """The start comparison (``start="compare"``): one batch per candidate on the run's
+        env, on common random numbers; ``None`` for ``start="cluster"``."""
+        if self.start == "cluster":
+            return None
+        return PolicyComparison(
+            run.env,
+            run.actor,
+            generator=make_generator(run.info.seed, "compare", run.base_env.device),
+            make_env=lambda rows: run.make_env(rows, torch.Generator()),
+        )
 
     def family_settings(self, info: RunInfo) -> dict[str, Any]:
         """The mixture's settings, with those the family leaves to the env config filled in."""

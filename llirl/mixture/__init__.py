@@ -15,7 +15,8 @@ if TYPE_CHECKING:
     from llirl.mixture.loss import MixtureMStepLoss
     from llirl.mixture.mixture import InferenceResult, Mixture, MixtureBase, ScoreResult
     from llirl.mixture.mlp import MLPEnvMixture
-    from llirl.mixture.models import MODEL_KINDS, EnvModel, build_windows, output_dim
+    from llirl.mixture.models import EnvModel
+    from llirl.mixture.windows import MODEL_KINDS, build_windows, output_dim
 
 _EXPORTS = {
     "CRPPrior": "llirl.mixture.crp",
@@ -23,14 +24,14 @@ _EXPORTS = {
     "EnvModelMixture": "llirl.mixture.conjugate",
     "InferenceResult": "llirl.mixture.mixture",
     "MLPEnvMixture": "llirl.mixture.mlp",
-    "MODEL_KINDS": "llirl.mixture.models",
+    "MODEL_KINDS": "llirl.mixture.windows",
     "Mixture": "llirl.mixture.mixture",
     "MixtureBase": "llirl.mixture.mixture",
     "MixtureMStepLoss": "llirl.mixture.loss",
     "RandomFeatures": "llirl.mixture.conjugate",
     "ScoreResult": "llirl.mixture.mixture",
-    "build_windows": "llirl.mixture.models",
-    "output_dim": "llirl.mixture.models",
+    "build_windows": "llirl.mixture.windows",
+    "output_dim": "llirl.mixture.windows",
 }
 __all__ = [
     "MODEL_KINDS",

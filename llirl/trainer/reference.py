@@ -30,9 +30,8 @@ from llirl.config import validate_run_config
 from llirl.errors import ConfigError
 from llirl.methods.library import PolicyLibrary
 from llirl.methods.llirl import LLIRL, actor_entries, env_explorer
-from llirl.methods.llirl_hooks import START_CANDIDATES, PolicyComparison, exploration_windows
-from llirl.methods.start_rule import StartRule
-from llirl.mixture.models import check_model, input_dim, output_dim
+from llirl.methods.start_rule import START_CANDIDATES, PolicyComparison, StartRule
+from llirl.mixture.windows import check_model, exploration_windows, input_dim, output_dim
 from llirl.policies.exploration import ExplorationPolicy
 from llirl.policies.gaussian import UniformPolicy
 from llirl.seeding import make_generator, seed_everything
