@@ -238,15 +238,37 @@ def build_learner(
     return loss, advantage, optimizer, make_optimizer
 
 
-def build_run(cfg: DictConfig, run_dir: str | Path) -> LifelongRun:
-    """Builds every piece of a run from a composed configuration, checking it first.
+@dataclasses.dataclass
+class RunParts:
+    """The pieces every run starts from, made by :func:`build_parts` in one order (the random
+    streams follow it): ``build_run`` adds the trainer, the logger and the hooks to them, the
+    reference loop (:mod:`llirl.trainer.reference`) its own loop."""
+
+    seed: int
+    info: RunInfo
+    device: torch.device
+    generators: dict[str, torch.Generator]
+    env: BatchedTaskEnv
+    tasks: torch.Tensor
+    labels: torch.Tensor | None
+    schedule: TaskSchedule
+    method: LifelongMethod
+    actor: Any
+    loss: torch.nn.Module
+    advantage: Any
+    optimizer: torch.optim.Optimizer
+    make_optimizer: Callable[[Iterable[torch.nn.Parameter]], torch.optim.Optimizer]
+
+
+def build_parts(cfg: DictConfig) -> RunParts:
+    """Checks ``cfg``, then makes the env, the task sequence and its schedule, the method, the
+    actor and the learner, seeding every stream.
 
     Raises:
-        ConfigError: a setting is out of range, or a tasks file is missing or malformed. Nothing
-            has been written to ``run_dir`` then.
+        ConfigError: a setting is out of range, or a tasks file is missing or malformed.
     """
     validate_run_config(cfg)
-    run_dir, seed, info = Path(run_dir), int(cfg.seed), run_info(cfg)
+    seed, info = int(cfg.seed), run_info(cfg)
     if cfg.get("threads") is not None:
         torch.set_num_threads(int(cfg.threads))
     seed_everything(seed)
@@ -262,28 +284,43 @@ def build_run(cfg: DictConfig, run_dir: str | Path) -> LifelongRun:
         raise ConfigError("method", f"must build a LifelongMethod, got {type(method).__name__}")
     actor = build_actor(cfg, method, env, generators["policy"])
     loss, advantage, optimizer, make_optimizer = build_learner(cfg, actor, env)
+    return RunParts(seed=seed, info=info, device=device, generators=generators, env=env,
+                    tasks=tasks, labels=labels, schedule=schedule, method=method, actor=actor,
+                    loss=loss, advantage=advantage, optimizer=optimizer,
+                    make_optimizer=make_optimizer)  # fmt: skip
+
+
+def build_run(cfg: DictConfig, run_dir: str | Path) -> LifelongRun:
+    """Builds every piece of a run from a composed configuration, checking it first.
+
+    Raises:
+        ConfigError: a setting is out of range, or a tasks file is missing or malformed. Nothing
+            has been written to ``run_dir`` then.
+    """
+    p, run_dir = build_parts(cfg), Path(run_dir)
     make_trainer = functools.partial(
         build_trainer,
-        loss=loss,
+        loss=p.loss,
         epochs=int(cfg.learner.get("epochs", 1)),
-        max_grad_norm=info.max_grad_norm,
-        advantage=advantage,
+        max_grad_norm=p.info.max_grad_norm,
+        advantage=p.advantage,
     )
-    state = LifelongState(num_periods=int(tasks.shape[0]), iterations=int(cfg.train.iterations))
-    tenv = TransformedEnv(env, schedule)
-    collector = EpisodeCollector(tenv, actor, total_batches=state.num_periods * state.iterations)
-    trainer = make_trainer(collector, optimizer)
+    state = LifelongState(num_periods=int(p.tasks.shape[0]), iterations=int(cfg.train.iterations))
+    tenv = TransformedEnv(p.env, p.schedule)
+    collector = EpisodeCollector(tenv, p.actor, total_batches=state.num_periods * state.iterations)
+    trainer = make_trainer(collector, p.optimizer)
     logger = build_logger(cfg, run_dir)
     factories = RunFactories(
-        env=functools.partial(build_env, cfg, device=device),
-        optimizer=make_optimizer,
+        env=functools.partial(build_env, cfg, device=p.device),
+        optimizer=p.make_optimizer,
         trainer=make_trainer,
     )
     run = LifelongRun(
-        cfg=cfg, run_dir=run_dir, env=tenv, schedule=schedule, actor=actor, loss=loss,
-        optimizer=optimizer, collector=collector, trainer=trainer, state=state, method=method,
-        logger=logger, generators=generators, env_name=str(cfg.env.name), info=info,
-        recorder=IterationRecorder(state, logger), factories=factories, labels=labels,
+        cfg=cfg, run_dir=run_dir, env=tenv, schedule=p.schedule, actor=p.actor, loss=p.loss,
+        optimizer=p.optimizer, collector=collector, trainer=trainer, state=state,
+        method=p.method, logger=logger, generators=p.generators, env_name=str(cfg.env.name),
+        info=p.info, recorder=IterationRecorder(state, logger), factories=factories,
+        labels=p.labels,
         checkpoint_keep=int(OmegaConf.select(cfg, "checkpoint.keep", default=DEFAULT_KEEP)),
     )  # fmt: skip
     register_period_protocol(run)
@@ -338,4 +375,12 @@ def register_period_protocol(run: LifelongRun) -> None:
     trainer.register_op("post_steps", run.stop_if_asked)
 
 
-__all__ = ["ENV_META_KEYS", "build_logger", "build_run", "build_trainer", "instantiate_node"]
+__all__ = [
+    "ENV_META_KEYS",
+    "RunParts",
+    "build_logger",
+    "build_parts",
+    "build_run",
+    "build_trainer",
+    "instantiate_node",
+]

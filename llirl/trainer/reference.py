@@ -26,7 +26,6 @@ from torchrl.envs import TransformedEnv
 
 from llirl.choices import ExploreMode
 from llirl.collectors.episodes import EpisodeCollector, episode_returns
-from llirl.config import validate_run_config
 from llirl.errors import ConfigError
 from llirl.methods.library import PolicyLibrary
 from llirl.methods.llirl import LLIRL, actor_entries, env_explorer
@@ -34,15 +33,8 @@ from llirl.methods.start_rule import START_CANDIDATES, PolicyComparison, StartRu
 from llirl.mixture.windows import check_model, exploration_windows, input_dim, output_dim
 from llirl.policies.exploration import ExplorationPolicy
 from llirl.policies.gaussian import UniformPolicy
-from llirl.seeding import make_generator, seed_everything
-from llirl.trainer.build import (
-    build_actor,
-    build_env,
-    build_learner,
-    build_tasks,
-    instantiate_node,
-    run_info,
-)
+from llirl.seeding import make_generator
+from llirl.trainer.build import build_env, build_parts
 from llirl.transforms import TaskSchedule
 
 
@@ -168,24 +160,14 @@ class _Pieces:
 
 
 def _build(cfg: DictConfig) -> _Pieces:
-    """The pieces, made in the order ``build_run`` makes them: the random streams follow it."""
-
-    validate_run_config(cfg)
-    seed, info = int(cfg.seed), run_info(cfg)
-    if cfg.get("threads") is not None:
-        torch.set_num_threads(int(cfg.threads))
-    seed_everything(seed)
-    device = torch.device(cfg.device)
-    gens = {name: make_generator(seed, name) for name in ("tasks", "randomize", "env")}
-    gens |= {name: make_generator(seed, name, device) for name in ("policy", "explore")}
-    env = build_env(cfg, info.episodes, gens["env"], device)
-    tasks, _ = build_tasks(cfg, env, gens["tasks"])
-    schedule = TaskSchedule(tasks, sampler=env.task_sampler(), generator=gens["randomize"])
-    method = instantiate_node(cfg.method, "method")
+    """The pieces: ``build_run``'s (:func:`~llirl.trainer.build.build_parts`), then LLIRL's
+    made as ``LLIRL.setup`` makes them, in its order (the random streams follow it)."""
+    parts = build_parts(cfg)
+    method, seed, info, device = parts.method, parts.seed, parts.info, parts.device
     if not isinstance(method, LLIRL):
         raise ConfigError("method", f"the reference loop is LLIRL's, got {type(method).__name__}")
-    actor = build_actor(cfg, method, env, gens["policy"])
-    loss, advantage, optimizer, _ = build_learner(cfg, actor, env)
+    env, tasks, schedule, gens = parts.env, parts.tasks, parts.schedule, parts.generators
+    actor, loss, advantage, optimizer = parts.actor, parts.loss, parts.advantage, parts.optimizer
     world = TransformedEnv(env, schedule)  # the env whose task the schedule sets
     num_periods, iterations = int(tasks.shape[0]), int(cfg.train.iterations)
     collector = EpisodeCollector(world, actor, total_batches=num_periods * iterations)
