@@ -87,8 +87,9 @@ def test_all_five_methods_in_one_sweep(tmp_path):
         cwd=ROOT, env=env, capture_output=True, text=True, timeout=600,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
-    summaries = [json.loads((tmp_path / str(i) / "summary.json").read_text())
-                 for i in range(len(METHODS))]  # fmt: skip
+    jobs = [f"logger-none_method-{m}_schedule.num_periods-2_train.episodes-4_train.iterations-3"
+            for m in METHODS]  # fmt: skip
+    summaries = [json.loads((tmp_path / job / "summary.json").read_text()) for job in jobs]
     assert [s["method"] for s in summaries] == list(METHODS)
     assert all(s["status"] == "complete" for s in summaries)
     pretrained = [s for s in summaries if s["method"] in ("robust", "adaptive", "maml")]

@@ -57,12 +57,15 @@ def test_joblib_sweep_runs_in_parallel_one_thread_each_then_reports(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "Joblib.Parallel" in proc.stderr + proc.stdout
     dirs = run_dirs(sweep_dir)
-    assert [d.name for d in dirs] == ["0", "1", "2", "3"]
+    assert len(dirs) == 4
     done = {}
     for d in dirs:
         summary = json.loads((d / "summary.json").read_text())
         assert summary["status"] == "complete"
         done[(summary["method"], summary["seed"])] = d
+        # each job's folder is named after what it sets (hydra.job.override_dirname)
+        name = f"method-{summary['method']}_schedule.num_periods-2_seed-{summary['seed']}"
+        assert d.name == f"logger-none_{name}_train.episodes-4_train.iterations-3"
         # each job got one thread in every pool: torch's (threads: 1) and the OpenMP/BLAS ones,
         # which loky sets to cores // n_jobs = 1 with n_jobs = -1 (one job per core)
         probe = json.loads((d / "threads.json").read_text())

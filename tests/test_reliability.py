@@ -389,6 +389,12 @@ SWEEP = ["-m", "schedule.num_periods=3", "train.iterations=2", "train.episodes=2
          "progress=false", "logger=csv", "seed=0,1,2"]  # fmt: skip
 
 
+def job(seed: int) -> str:
+    """The folder of SWEEP's job of ``seed`` (named after what the job sets)."""
+    return (f"logger-csv_method-ca_schedule.num_periods-3_seed-{seed}_train.episodes-2_"
+            "train.iterations-2")  # fmt: skip
+
+
 def contract_bytes(run_dir: Path) -> dict[str, bytes]:
     names = ["summary.json", "returns.npy", "checkpoint.pt", "checkpoint.1.pt", "config.yaml"]
     logs = [p.relative_to(run_dir).as_posix() for p in (run_dir / "logs").rglob("*.csv")]
@@ -412,13 +418,13 @@ def continue_killed_sweep(tmp_path: Path, *launcher: str, kill: list[str]) -> No
     assert proc.returncode == -signal.SIGKILL, proc.stderr
     time.sleep(0.5)  # the group is gone: no worker writes on
     before = {d.name: status(d) for d in sorted(swept.iterdir()) if d.is_dir()}
-    assert "complete" in before.values() and before.get("2") != "complete", before
+    assert "complete" in before.values() and before.get(job(2)) != "complete", before
     finished = {n: contract_bytes(swept / n) for n, s in before.items() if s == "complete"}
     proc = cli(*SWEEP, *launcher, "resume=true", f"hydra.sweep.dir={swept}")
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.count("already complete") == len(finished)
-    for job in ("0", "1", "2"):
-        assert_same_run(ref / job, swept / job)
+    for seed in (0, 1, 2):
+        assert_same_run(ref / job(seed), swept / job(seed))
     for name, files in finished.items():  # finished runs were not redone
         assert contract_bytes(swept / name) == files
 
