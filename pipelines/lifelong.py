@@ -19,6 +19,7 @@ one line. What a run promises is in docs/reliability.md.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import shlex
@@ -128,6 +129,17 @@ def _prepare(cfg: DictConfig, run_dir: Path) -> LifelongRun | None:
     return run
 
 
+def _remove_made(run_dir: Path) -> None:
+    """Removes what Hydra and the lock put into ``run_dir``, then the directory if that leaves
+    it empty (never the working directory itself)."""
+    shutil.rmtree(run_dir / ".hydra", ignore_errors=True)
+    for name in HYDRA_FILES - {".hydra"}:
+        (run_dir / name).unlink(missing_ok=True)
+    if run_dir.resolve() != Path.cwd().resolve():
+        with contextlib.suppress(OSError):  # something else is in it after all: leave it
+            run_dir.rmdir()
+
+
 def _refuse_to_replace(run_dir: Path) -> None:
     """Refuses to start a run afresh in a directory that holds one, naming what it holds.
 
@@ -185,7 +197,7 @@ def main(cfg: DictConfig) -> float | None:
     except RunDirInUse as exc:
         _stop(exc, 3, exc)
     if made_here:  # a refused run leaves no directory behind
-        shutil.rmtree(run_dir, ignore_errors=True)
+        _remove_made(run_dir)
     _stop(refusal, 2, refusal if isinstance(refusal, NoIntactCheckpointError) else None)
 
 
