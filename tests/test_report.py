@@ -481,3 +481,16 @@ def test_identical_rows_are_said_to_be_identical(tmp_path):
     )
     lines = {"ca": np.array([1.0, np.nan]), "llirl": np.array([1.0, np.nan]), "x": np.ones(2)}
     assert hidden_labels(lines) == {"ca": "ca", "llirl": "llirl (= ca, hidden under it)", "x": "x"}
+
+
+def test_a_run_made_before_a_setting_existed_pools_with_its_default(tmp_path):
+    """A run whose config predates ``method.start_margin`` / ``method.mixture.candidates``
+    computed as their defaults (a constant margin of 1; at most 64 clusters): one row."""
+    old = {"zeta": 1e-9, "mixture": {"resolution": 0.15}}
+    new = {"zeta": 1e-9, "start_margin": 1.0, "mixture": {"resolution": 0.15, "candidates": 64}}
+    make_run(tmp_path / "runs", "old", method="llirl", seed=0, method_settings=old,
+             num_clusters=2, assignments=[1, 2, 1, 2])  # fmt: skip
+    make_run(tmp_path / "runs", "new", method="llirl", seed=1, method_settings=new,
+             num_clusters=2, assignments=[1, 2, 1, 2])  # fmt: skip
+    _, built = report(tmp_path)
+    assert row_of(built.clusters, "llirl")[3] == "2"  # n: both seeds in one row

@@ -16,7 +16,7 @@ import json
 import logging
 import re
 from collections import defaultdict
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -96,10 +96,30 @@ def _flatten(node: Any, prefix: str, out: dict[str, Any]) -> None:
         out[prefix] = node
 
 
+def _at_most(limit: int, count: int | None, beyond: Any) -> Any:
+    return limit if count is not None and count <= limit else beyond
+
+
+#: Settings added after runs were made, with the value such a run computed as: the new
+#: setting's default where the run stayed within it (a run of at most 64 clusters judged every
+#: cluster exactly, as ``candidates: 64`` does; one of at most 50 periods evaluated every task, as
+#: ``eval.tasks: 50`` does), else the value of the earlier behaviour. A run without the key then
+#: pools with this release's runs of the same settings instead of making a row of its own.
+BACKFILLED_SETTINGS: dict[str, Callable[[Run], Any]] = {
+    "method.start_margin": lambda run: 1.0,
+    "method.mixture.candidates": lambda run: _at_most(64, run.summary.get("num_clusters"), 0),
+    "eval.tasks": lambda run: _at_most(50, run.summary.get("num_periods"), None),
+}
+
+
 def run_settings(run: Run) -> dict[str, Any]:
     """The settings that make a run the experiment it is, as dotted keys."""
     flat: dict[str, Any] = {}
     _flatten(run.config or {}, "", flat)
+    for key, value in BACKFILLED_SETTINGS.items():
+        parent = key.rpartition(".")[0]
+        if key not in flat and any(k.startswith(parent + ".") for k in flat):
+            flat[key] = value(run)  # the run predates the key (and has its parent's settings)
     settings = {k: v for k, v in flat.items() if not _ignored(k)}
     for key, summary_key in SUMMARY_SETTINGS.items():
         if summary_key in run.summary:
