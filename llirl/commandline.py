@@ -134,6 +134,11 @@ def _did_you_mean(key: str, exc: Exception) -> str:
     fields = _schema_fields(node) if node is not None else []
     if not fields and isinstance(node, DictConfig):  # an untyped node: the keys it has
         fields = [str(k) for k in node]
+    return _near(parent, name, fields)
+
+
+def _near(parent: str, name: str, fields: Sequence[str]) -> str:
+    """``"; did you mean a.b?"`` for the known keys of node ``parent`` near ``name``, or ``""``."""
     close = difflib.get_close_matches(name, fields, n=2, cutoff=0.6)
     prefix = f"{parent}." if parent else ""
     return f"; did you mean {' or '.join(prefix + c for c in close)}?" if close else ""
@@ -165,12 +170,10 @@ def check_added_keys(cfg: DictConfig, added: Sequence[Override], conf_dir: str |
             continue  # an untyped node (a free-form dict of settings) takes any key
         if name in fields:
             continue
-        close = difflib.get_close_matches(name, fields, n=2, cutoff=0.6)
-        prefix = f"{parent_key}." if parent_key else ""
-        hint = f"; did you mean {' or '.join(prefix + c for c in close)}?" if close else ""
         raise ConfigError(
             key,
-            f"no such setting, so +{key}= would be saved but never read{hint} "
+            f"no such setting, so +{key}= would be saved but never read"
+            f"{_near(parent_key, name, fields)} "
             f"(`python -m pipelines.lifelong --help` lists the settings)",
         )
 
