@@ -387,17 +387,19 @@ class EnvModelMixture(MixtureBase):
         return per_output.sum(-1), b_n, a_n
 
     def _predictive(
-        self, stats: tuple[torch.Tensor, ...]
-    ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor], torch.Tensor]:
-        """``log p(D | cluster l)`` for the existing clusters and a new one, ``[L + 1]``, the
-        period's own posterior-mean fit ``(weights, noise variance)``, the new cluster's, and
-        each cluster's :meth:`distance` from it ``[L]``. Past ``candidates`` clusters, only the
-        nearest have an exact evidence; the others' is ``-inf``."""
+        self,
+        stats: tuple[torch.Tensor, ...],
+        new: torch.Tensor,
+        own: tuple[torch.Tensor, torch.Tensor],
+        distance: torch.Tensor,
+    ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
+        """``log p(D | cluster l)`` for the existing clusters and a new one, ``[L + 1]``, and
+        the period's own posterior-mean fit ``own`` ``(weights, noise variance)``, the new
+        cluster's (whose log marginal is ``new``). Past ``candidates`` clusters only the
+        nearest by ``distance`` have an exact evidence; the others' is ``-inf``."""
         n, gram, cross, square = stats
-        new, own_mean, own_variance = self._posterior(n, gram, cross, square)
         if not self.num_clusters:
-            return new.view(1), (own_mean, own_variance), gram.new_zeros(0)
-        distance = self.distance(gram, own_mean)
+            return new.view(1), own
         keep: slice | torch.Tensor = slice(None)
         if 0 < self.candidates < self.num_clusters:
             keep = torch.topk(distance, self.candidates, largest=False).indices.sort().values
@@ -408,7 +410,7 @@ class EnvModelMixture(MixtureBase):
         raw = joint - self.evidence[keep]
         if not isinstance(keep, slice):
             raw = raw.new_full((self.num_clusters,), -math.inf).index_copy(0, keep, raw)
-        return torch.cat([raw, new.view(1)]), (own_mean, own_variance), distance
+        return torch.cat([raw, new.view(1)]), own
 
     def _scratch(self, clusters: int) -> torch.Tensor:
         """A ``[clusters, F, F]`` work buffer for the joint statistics, kept between periods
@@ -449,7 +451,7 @@ class EnvModelMixture(MixtureBase):
 
     def _in_units(
         self,
-        predictive: tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor], torch.Tensor],
+        predictive: tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]],
         phi: torch.Tensor,
         yn: torch.Tensor,
         episodes: torch.Tensor | None,
@@ -469,7 +471,7 @@ class EnvModelMixture(MixtureBase):
         look less correlated lost to a new cluster (measured: 3 of 6 seeds of four recurring
         goal sites split a site at zeta 1e-30, against none).
         """
-        raw, own, _ = predictive
+        raw, own = predictive
         if self.likelihood_mode != "ess":
             return raw * self._scale(phi.shape[0], episodes), None
         per_sample = self._per_sample(phi, yn, own, weight)
@@ -529,14 +531,17 @@ class EnvModelMixture(MixtureBase):
         difference smaller than the resolution is not another environment; above it, the exact
         evidence judges as before. (The posterior's prior is added by the caller.)
         """
-        predictive = self._predictive(stats)
+        n, gram, cross, square = stats
+        new, own_mean, own_variance = self._posterior(n, gram, cross, square)
+        distance = self.distance(gram, own_mean)
+        scaled = distance / self.resolution if self.resolution > 0 else None
+        if scaled is not None and bool((scaled <= 1.0).any()):
+            # the coarsened evidence decides: the exact one (a Cholesky factor per candidate) and
+            # its effective-sample correction are not needed
+            return self._coarsened(scaled), None, scaled
+        predictive = self._predictive(stats, new, (own_mean, own_variance), distance)
         exact, times = self._in_units(predictive, phi, yn, episodes, weight)
-        if self.resolution <= 0:
-            return exact, times, None
-        distance = predictive[2] / self.resolution
-        if bool((distance <= 1.0).any()):
-            return self._coarsened(distance), times, distance
-        return exact, times, distance
+        return exact, times, scaled
 
     @torch.no_grad()
     def log_likelihood(
