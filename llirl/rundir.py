@@ -179,7 +179,7 @@ def file_mode(path: Path) -> int:
         return 0o666 & ~current_umask()
 
 
-def _write_all(fd: int, data: bytes) -> None:
+def _write_all(fd: int, data: bytes | memoryview) -> None:
     """Writes every byte of ``data`` to ``fd`` (``os.write`` may write fewer at a time)."""
     view = memoryview(data)
     while view:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import hashlib
 import io
+import json
 import pickle
 import re
 from collections import OrderedDict
@@ -121,6 +122,22 @@ def decode(data: bytes, path: Path | str, map_location: Any = "cpu") -> Any:
         raise DamagedFileError(path, f"unreadable ({type(exc).__name__}: {exc})") from None
 
 
+def json_tensor(value: Any) -> torch.Tensor:
+    """``value`` as the UTF-8 bytes of its JSON text in a ``uint8`` tensor (NaN and the
+    infinities kept, floats exactly): how a run stores a record of plain values (a period's
+    inference record) in its checkpoints, so that the record is one chunk of the pack, written
+    once (:mod:`llirl.trainer.packs`), not pickled again with every checkpoint. ``value``
+    holds dicts with string keys, lists, strings, numbers, booleans and ``None`` (a tuple would
+    come back a list)."""
+    text = json.dumps(value, allow_nan=True, separators=(",", ":"))
+    return torch.frombuffer(bytearray(text.encode()), dtype=torch.uint8)
+
+
+def from_json_tensor(tensor: torch.Tensor) -> Any:
+    """The value :func:`json_tensor` stored."""
+    return json.loads(tensor.numpy().tobytes().decode())
+
+
 def read_verified(path: Path, map_location: Any = "cpu") -> Any:
     """The value stored in ``path`` (see :func:`decode`).
 
@@ -135,4 +152,14 @@ def read_verified(path: Path, map_location: Any = "cpu") -> Any:
     return decode(data, path, map_location)
 
 
-__all__ = ["MAGIC", "check_plain", "decode", "encode", "read_verified", "seal", "unseal"]
+__all__ = [
+    "MAGIC",
+    "check_plain",
+    "decode",
+    "encode",
+    "from_json_tensor",
+    "json_tensor",
+    "read_verified",
+    "seal",
+    "unseal",
+]

@@ -34,6 +34,7 @@ from llirl.trainer.checkpoint import (
     save_checkpoint,
 )
 from llirl.trainer.lifelong import RunPersister
+from llirl.trainer.packs import pack_paths
 from tests.conftest import ROOT, compose_config
 
 #: A four-period run of a few seconds, CSV logs included (to check that no row is duplicated).
@@ -172,7 +173,7 @@ def test_checkpoint_keep_below_one_is_refused_naming_the_setting(value):
 
 
 @pytest.mark.parametrize(
-    "damage", [pytest.param("truncated", marks=pytest.mark.slow), "random bytes"]
+    "damage", [pytest.param("truncated", marks=pytest.mark.slow), "random bytes", "torn chunk"]
 )
 def test_a_damaged_newest_checkpoint_resumes_from_the_one_before_bit_identically(
     tmp_path, reference, damage
@@ -183,6 +184,9 @@ def test_a_damaged_newest_checkpoint_resumes_from_the_one_before_bit_identically
     data = newest.read_bytes()
     if damage == "truncated":
         newest.write_bytes(data[: len(data) // 3])
+    elif damage == "torn chunk":  # the last chunk appended for period 3 was cut short
+        pack = pack_paths(run_dir)[-1]
+        pack.write_bytes(pack.read_bytes()[:-10])
     else:
         newest.write_bytes(np.random.default_rng(0).bytes(len(data)))
     proc = cli(*RUN, "resume=true", f"hydra.run.dir={run_dir}")
@@ -190,7 +194,7 @@ def test_a_damaged_newest_checkpoint_resumes_from_the_one_before_bit_identically
     said = proc.stdout + proc.stderr
     assert f"checkpoint {newest} cannot be used" in said
     assert "checkpoint.1.pt (after period 2)" in said and "Traceback" not in said
-    assert (run_dir / "checkpoint.pt.damaged").read_bytes() != data
+    assert (run_dir / "checkpoint.pt.damaged").exists()
     assert_same_run(reference, run_dir)
 
 

@@ -42,6 +42,7 @@ from llirl.policies.exploration import ExplorationPolicy
 from llirl.policies.gaussian import UniformPolicy
 from llirl.rundir import CLUSTERS_FILE, strict_json
 from llirl.seeding import make_generator
+from llirl.storage import from_json_tensor, json_tensor
 
 #: The mixture families by name (``LLIRL(mixture=...)``); the config builds its own from the
 #: ``method/mixture`` group (``conf/method/mixture/<name>.yaml``).
@@ -186,6 +187,9 @@ class LLIRL(LifelongMethod):
         self.keep_optimizer_state = bool(keep_optimizer_state)
         self.shared, self.graft = as_names(shared, "shared"), as_names(graft, "graft")
         self.records: list[dict[str, Any]] = []
+        #: each record as stored in the checkpoints (:func:`~llirl.storage.json_tensor`), made
+        #: once: a record does not change after its period
+        self._stored_records: list[torch.Tensor] = []
 
     def setup(self, run: RunContext) -> None:
         super().setup(run)
@@ -297,6 +301,7 @@ class LLIRL(LifelongMethod):
     def _record(self, period: int, result: InferenceResult, record: dict[str, Any]) -> None:
         run = self.run
         self.records.append(record)
+        self._stored_records.append(json_tensor(record))
         with open(run.run_dir / CLUSTERS_FILE, "a") as f:
             f.write(strict_json(record) + "\n")
         if run.logger is not None:
@@ -312,13 +317,16 @@ class LLIRL(LifelongMethod):
         return {
             "mixture": self.mixture.state_dict(),
             "library": self.library.state_dict(),
-            "records": list(self.records),
+            "records": list(self._stored_records),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.mixture.load_state_dict(state["mixture"])
         self.library.load_state_dict(state["library"])
-        self.records = list(state["records"])
+        # a checkpoint of the previous format holds the records themselves
+        stored = state["records"]
+        self.records = [r if isinstance(r, dict) else from_json_tensor(r) for r in stored]
+        self._stored_records = [json_tensor(r) if isinstance(r, dict) else r for r in stored]
         # The records file may hold a line of the period the run was interrupted in.
         text = "".join(strict_json(r) + "\n" for r in self.records)
         (self.run.run_dir / CLUSTERS_FILE).write_text(text)

@@ -41,6 +41,7 @@ from llirl.periods.hooks import PeriodClock
 from llirl.periods.state import LifelongState
 from llirl.policies.exploration import sampling_from
 from llirl.rundir import EVAL_FILE, EVAL_INFO_FILE, atomic_write_bytes, strict_json
+from llirl.storage import from_json_tensor, json_tensor
 from llirl.transforms.task_schedule import TaskSchedule
 
 #: ``choose(env, generator) -> (policy weights, what answered)``: the method's start on ``env``.
@@ -230,19 +231,24 @@ class EvaluationHook(TrainerHookBase):
 
     # ----------------------------------------------------------------------------- state
     def state_dict(self) -> dict[str, Any]:
+        # rows and records as tensors: each is one chunk of the checkpoints' pack, written once
+        # (llirl.trainer.packs), however many evaluations the run has made
         return {
-            "rows": [list(r) for r in self.rows],
+            "rows": [torch.tensor(r, dtype=torch.float64) for r in self.rows],
             "reference": self.reference,
-            "records": copy.deepcopy(self.records),
+            "records": [json_tensor(r) for r in self.records],
             "generator": self.generator.get_state(),
             "env_generator": self.env_generator.get_state(),
             "collector": self.collector.state_dict(),
         }
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
-        self.rows = [list(r) for r in state_dict["rows"]]
+        # a checkpoint of the previous format holds lists and dicts
+        self.rows = [r.tolist() if isinstance(r, torch.Tensor) else list(r)
+                     for r in state_dict["rows"]]  # fmt: skip
         self.reference = state_dict["reference"]
-        self.records = copy.deepcopy(state_dict["records"])
+        self.records = [from_json_tensor(r) if isinstance(r, torch.Tensor) else copy.deepcopy(r)
+                        for r in state_dict["records"]]  # fmt: skip
         self.generator.set_state(state_dict["generator"])
         self.env_generator.set_state(state_dict["env_generator"])
         self.collector.load_state_dict(state_dict["collector"])

@@ -11,7 +11,9 @@ CRP counts, library) and the schedule are in it.
 The newest is ``checkpoint.pt``; the ``keep - 1`` before it stay beside it as
 ``checkpoint.1.pt``, ``checkpoint.2.pt``, ... (:func:`save_checkpoint`), so that one torn or
 altered file costs the periods after the last intact checkpoint, not the run
-(:func:`find_checkpoint`).
+(:func:`find_checkpoint`). The state's tensors are in chunk packs beside them
+(:mod:`llirl.trainer.packs`): a checkpoint file holds the small state and a table of its
+chunks, and a period writes the chunks it changed.
 """
 
 from __future__ import annotations
@@ -36,12 +38,16 @@ from llirl.rundir import (
     write_temp,
 )
 from llirl.storage import encode, read_verified
+from llirl.trainer.packs import PackWriter, join_state, pack_paths, read_chunks
 
 log = logging.getLogger(__name__)
 
 #: Bumped when the layout changes, so that an old checkpoint is refused rather than misread.
 #: 2: the verified file of :mod:`llirl.storage`, NumPy arrays and RNG states as tensors and lists.
-CHECKPOINT_FORMAT = 2
+#: 3: the tensors in chunk packs (:mod:`llirl.trainer.packs`), the table under ``"chunks"``.
+CHECKPOINT_FORMAT = 3
+#: The formats this version reads (2: the whole state in the file, read as it is).
+READABLE_FORMATS = (2, 3)
 #: Checkpoints kept by default (``checkpoint.keep``): the newest and the one before it.
 DEFAULT_KEEP = 2
 
@@ -72,13 +78,21 @@ def _make_room(run_dir: Path, ring: list[Path], keep: int) -> None:
         os.replace(src, dst)
 
 
-def save_checkpoint(run_dir: Path, state: dict[str, Any], keep: int = DEFAULT_KEEP) -> Path:
+def save_checkpoint(
+    run_dir: Path, state: dict[str, Any], keep: int = DEFAULT_KEEP, packs: PackWriter | None = None
+) -> Path:
     """Writes ``state`` as ``run_dir/checkpoint.pt``, keeping the ``keep - 1`` before it.
 
-    The new file is written completely (and flushed) before anything is moved: when that fails
-    (a full disk) the checkpoints on disk are as they were. Then the older ones move up one
-    number (:func:`_make_room`), the new one is renamed into place, and the ones beyond ``keep``
-    are deleted. A kill in between leaves every file whole, the newest first.
+    The chunks the state needs are appended to the pack first (and flushed), then the new file is
+    written completely (and flushed) before anything is moved: when either fails (a full disk)
+    the checkpoints on disk are as they were. Then the older ones move up one number
+    (:func:`_make_room`), the new one is renamed into place, the ones beyond ``keep`` are
+    deleted, and so are the packs none of those left refers to. A kill in between leaves every
+    file whole, the newest first.
+
+    Args:
+        packs: the run's pack writer, which knows the chunks already on disk (a run keeps one
+            from save to save); ``None``: a new one, which writes every chunk into a new pack.
 
     Returns:
         The path of the new checkpoint.
@@ -87,7 +101,9 @@ def save_checkpoint(run_dir: Path, state: dict[str, Any], keep: int = DEFAULT_KE
         raise ValueError(f"keep must be >= 1, got {keep}")
     run_dir = Path(run_dir)
     path = run_dir / checkpoint_name(0)
-    tmp = write_temp(path, encode({"format": CHECKPOINT_FORMAT, **state}))
+    writer = packs if packs is not None else PackWriter(run_dir)
+    tree, table = writer.split(state)
+    tmp = write_temp(path, encode({"format": CHECKPOINT_FORMAT, "chunks": table, **tree}))
     try:
         ring = checkpoint_paths(run_dir)
         _make_room(run_dir, ring, int(keep))
@@ -98,22 +114,48 @@ def save_checkpoint(run_dir: Path, state: dict[str, Any], keep: int = DEFAULT_KE
     for old in ring[int(keep) - 1 :]:
         if (checkpoint_age(old.name) or 0) > min(len(ring), int(keep) - 1):
             old.unlink(missing_ok=True)
+    writer.saved = [str(table["pack"]), *writer.saved][: int(keep)]
+    _drop_unused_packs(run_dir, writer.saved)
     return path
+
+
+def _drop_unused_packs(run_dir: Path, saved: list[str]) -> None:
+    """Deletes the packs that no readable checkpoint of the ring refers to. ``saved``: the
+    packs of the newest checkpoints, which this process wrote; the ring's older ones (written
+    before a resume) are read for theirs."""
+    used = set(saved)
+    for path in checkpoint_paths(run_dir)[len(saved) :]:
+        try:
+            stored = read_verified(path)
+        except DamagedFileError:
+            continue  # a damaged checkpoint is never read; what it referred to may go
+        if isinstance(stored, dict) and isinstance(stored.get("chunks"), dict):
+            used.add(str(stored["chunks"].get("pack")))
+    for pack in pack_paths(run_dir):
+        if pack.name not in used:
+            pack.unlink(missing_ok=True)
 
 
 def read_checkpoint(path: Path) -> dict[str, Any]:
     """One checkpoint file's state, verified.
 
     Raises:
-        DamagedFileError: torn, altered, planted (``UnsafeFileError``), or of another format.
+        DamagedFileError: torn, altered, planted (``UnsafeFileError``), or of another format;
+            or one of its chunks is missing, torn or altered.
     """
+    path = Path(path)
     state = read_verified(path)
-    if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
+    if not isinstance(state, dict) or state.get("format") not in READABLE_FORMATS:
         found = state.get("format") if isinstance(state, dict) else type(state).__name__
-        raise DamagedFileError(
-            path, f"checkpoint format {found}, this version reads {CHECKPOINT_FORMAT}"
-        )
-    return state
+        readable = " and ".join(str(f) for f in READABLE_FORMATS)
+        raise DamagedFileError(path, f"checkpoint format {found}, this version reads {readable}")
+    table = state.pop("chunks", None)
+    if state["format"] == 2 or table is None:
+        return state
+    try:
+        return join_state(state, read_chunks(path.parent, table, path))
+    except (KeyError, ValueError, RuntimeError, TypeError) as exc:
+        raise DamagedFileError(path, f"its chunk table cannot be read ({exc})") from None
 
 
 @dataclass(frozen=True)
@@ -178,7 +220,7 @@ def discard_checkpoints(run_dir: Path, *, keep_pretraining: bool = False) -> Non
         keep_pretraining: keep the pre-training's progress (:data:`~llirl.rundir.PRETRAIN_FILE`):
             a resumed run interrupted before its first period ended continues it.
     """
-    for path in checkpoint_paths(run_dir):
+    for path in checkpoint_paths(run_dir) + pack_paths(run_dir):
         path.unlink(missing_ok=True)
     if not keep_pretraining:
         (Path(run_dir) / PRETRAIN_FILE).unlink(missing_ok=True)

@@ -52,6 +52,7 @@ from llirl.trainer.checkpoint import (
     save_checkpoint,
     set_aside,
 )
+from llirl.trainer.packs import PackWriter
 from llirl.trainer.results import return_metrics, write_returns, write_summary, write_tasks
 from llirl.transforms.task_schedule import TaskSchedule
 
@@ -139,6 +140,9 @@ class LifelongRun:
     #: Whether ``run_dir`` holds this run's state only (:meth:`resume` or :meth:`start_over`
     #: ran); :meth:`train` starts over first otherwise.
     _dir_ready: bool = field(default=False, repr=False)
+    #: Writes the checkpoints' chunks (:mod:`llirl.trainer.packs`); a new one after a resume or
+    #: a start over, which begins a new pack.
+    _packs: PackWriter | None = field(default=None, repr=False)
 
     @property
     def base_env(self) -> BatchedTaskEnv:
@@ -288,7 +292,7 @@ class LifelongRun:
                     self.state.periods_done, ", ".join(str(p) for p in moved) or "none",
                 )  # fmt: skip
             rewind_logs(self.logger, self.run_dir, self.state.periods_done * self.state.iterations)
-        self._dir_ready = True
+        self._dir_ready, self._packs = True, None
         return True
 
     def start_over(self, *, keep_pretraining: bool = False) -> None:
@@ -303,7 +307,7 @@ class LifelongRun:
         """
         with hold_run_dir(self.run_dir):
             clear_run_dir(self.run_dir, self.logger, keep_pretraining=keep_pretraining)
-        self._dir_ready = True
+        self._dir_ready, self._packs = True, None
 
     def pretraining_progress(self, done: int, total: int) -> None:
         """Called after each pre-training iteration (Robust's, Adaptive's, MAML's): hands the
@@ -404,7 +408,10 @@ class RunPersister:
                 raise NumericalError(f"policy parameter {name}", period + 1)
         run.wall_time_s = run.elapsed()
         try:
-            save_checkpoint(run.run_dir, run.state_dict(), keep=run.checkpoint_keep)
+            if run._packs is None:
+                run._packs = PackWriter(run.run_dir)
+            save_checkpoint(run.run_dir, run.state_dict(), keep=run.checkpoint_keep,
+                            packs=run._packs)  # fmt: skip
         except OSError as exc:  # a full disk, a quota: stop while the last checkpoint is whole
             raise CheckpointWriteError(run.run_dir / CHECKPOINT_FILE, exc, period) from exc
         run.write_files("running")

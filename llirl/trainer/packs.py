@@ -1,0 +1,276 @@
+"""Chunk packs: a checkpoint's large tensors, written once and shared by the checkpoints after.
+
+A lifelong run's state is mostly its library (LLIRL: each cluster's statistics and policy), and a
+period changes a few clusters of it. Rewriting the whole state every period made the bytes a
+period grow with the library (140 MB at 178 clusters). So a checkpoint keeps its small state in
+its own verified file (:mod:`llirl.storage`) and moves every tensor of at least
+:data:`MIN_CHUNK_BYTES` into *chunks*: the tensor's raw bytes (a large stacked tensor cut along
+its first dimension into groups of about :data:`ROW_GROUP_BYTES`, so that a period touching one
+cluster changes one group), each named by its SHA-256 digest. Chunks live in an append-only
+*pack* beside the checkpoints (``chunks.<n>.pack``); a save appends only the chunks no
+checkpoint of this pack holds yet, so its cost is what the period changed.
+
+The pack only grows; when it holds more than :data:`COMPACT_RATIO` times the bytes the newest
+checkpoint needs, the save writes a new pack with just those (a whole snapshot, now and then:
+amortised, about what a period changes). A pack is deleted once no checkpoint of the ring
+refers to it.
+
+What holds (docs/reliability.md): the pack is appended and flushed before the checkpoint that
+refers to it is written, so a kill or a full disk in between leaves the older checkpoints whole
+(their chunks lie before the new bytes); a chunk is read only after its digest matches (a torn
+or altered chunk makes its checkpoints damaged, and the run falls back to an older one, as for
+a damaged checkpoint file); and a chunk is raw bytes, read with ``torch.frombuffer``: nothing in
+a pack is ever unpickled.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from llirl import rundir
+from llirl.errors import DamagedFileError
+from llirl.rundir import file_mode, sync_dir
+
+#: Tensors at least this large (bytes) are stored as chunks; smaller ones stay in the checkpoint.
+MIN_CHUNK_BYTES = 256
+#: A tensor larger than this (bytes) is cut along its first dimension into chunks ...
+SPLIT_BYTES = 1 << 20
+#: ... of about this many bytes (whole rows; one row when a row is larger).
+ROW_GROUP_BYTES = 64 << 10
+#: A new pack is begun when the current one would exceed this many times the live bytes.
+COMPACT_RATIO = 2.0
+#: The key of the dict that stands in for a tensor moved into chunks.
+REF_KEY = "llirl.chunks"
+
+_PACK_NAME = re.compile(r"chunks\.([0-9]+)\.pack")
+
+
+def pack_name(number: int) -> str:
+    """The file name of the run directory's ``number``-th pack."""
+    return f"chunks.{number}.pack"
+
+
+def pack_number(name: str) -> int | None:
+    """The ``number`` of :func:`pack_name`, or ``None`` for a name that is not a pack's."""
+    found = _PACK_NAME.fullmatch(name)
+    return int(found.group(1)) if found else None
+
+
+def pack_paths(run_dir: Path) -> list[Path]:
+    """The packs in ``run_dir``, oldest first."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        return []
+    numbered = [(pack_number(p.name), p) for p in run_dir.iterdir() if p.is_file()]
+    return [p for n, p in sorted((n, p) for n, p in numbered if n is not None)]
+
+
+def _dtype(name: str) -> torch.dtype:
+    dtype = getattr(torch, name.removeprefix("torch."), None)
+    if not isinstance(dtype, torch.dtype):
+        raise ValueError(f"unknown dtype {name!r}")
+    return dtype
+
+
+def _pieces(tensor: torch.Tensor) -> Iterator[memoryview]:
+    """The raw bytes of ``tensor`` (views, not copies): one piece, or row groups of about
+    :data:`ROW_GROUP_BYTES` when it is larger than :data:`SPLIT_BYTES`."""
+    flat = tensor.detach().cpu().contiguous().reshape(tensor.shape[0] if tensor.dim() else 1, -1)
+    nbytes = flat.numel() * flat.element_size()
+    step = flat.shape[0]
+    if step >= 2 and nbytes > SPLIT_BYTES:
+        step = max(1, ROW_GROUP_BYTES // (nbytes // flat.shape[0]))
+    for start in range(0, flat.shape[0], step):
+        yield flat[start : start + step].reshape(-1).view(torch.uint8).numpy().data
+
+
+@dataclass
+class Chunks:
+    """The chunks one checkpoint refers to: their digests and where they lie in ``pack``."""
+
+    pack: str
+    digests: list[bytes] = field(default_factory=list)
+    offsets: list[int] = field(default_factory=list)
+    lengths: list[int] = field(default_factory=list)
+
+    def table(self) -> dict[str, Any]:
+        """As stored in the checkpoint (three tensors, however many chunks)."""
+        count = len(self.digests)
+        digests = torch.tensor(list(b"".join(self.digests)), dtype=torch.uint8)
+        return {
+            "pack": self.pack,
+            "digests": digests.reshape(count, 32),
+            "offsets": torch.tensor(self.offsets, dtype=torch.int64),
+            "lengths": torch.tensor(self.lengths, dtype=torch.int64),
+        }
+
+
+def split_state(state: Any, place: Callable[[bytes, memoryview], int]) -> Any:
+    """``state`` with every tensor of at least :data:`MIN_CHUNK_BYTES` replaced by a reference
+    ``{REF_KEY: [chunk indices], "dtype": ..., "shape": [...]}``; ``place(digest, data)`` stores
+    a chunk and returns its index."""
+    if isinstance(state, torch.Tensor):
+        if state.numel() * state.element_size() < MIN_CHUNK_BYTES:
+            return state
+        indices = [place(hashlib.sha256(data).digest(), data) for data in _pieces(state)]
+        return {REF_KEY: indices, "dtype": str(state.dtype), "shape": list(state.shape)}
+    if isinstance(state, dict):
+        if REF_KEY in state:
+            raise ValueError(f"a checkpoint's state may not have a key {REF_KEY!r}")
+        return type(state)((k, split_state(v, place)) for k, v in state.items())
+    if isinstance(state, list | tuple):
+        return type(state)(split_state(v, place) for v in state)
+    return state
+
+
+def join_state(state: Any, chunk: Callable[[int], bytes]) -> Any:
+    """The inverse of :func:`split_state`: ``chunk(index)`` gives a chunk's verified bytes."""
+    if isinstance(state, dict):
+        if REF_KEY in state:
+            data = bytearray(b"".join(chunk(int(i)) for i in state[REF_KEY]))  # never empty
+            flat = torch.frombuffer(data, dtype=torch.uint8)
+            return flat.view(_dtype(state["dtype"])).reshape(state["shape"])
+        return type(state)((k, join_state(v, chunk)) for k, v in state.items())
+    if isinstance(state, list | tuple):
+        return type(state)(join_state(v, chunk) for v in state)
+    return state
+
+
+class PackWriter:
+    """Writes the chunks of a run directory's checkpoints (one per run directory and process).
+
+    It knows the chunks of the pack it appends to; a new writer (a process that resumes) begins
+    a new pack with everything, so that it never trusts bytes it did not write.
+    """
+
+    def __init__(self, run_dir: Path) -> None:
+        self.run_dir = Path(run_dir)
+        self.pack: Path | None = None
+        self.size = 0
+        self.where: dict[bytes, tuple[int, int]] = {}
+        #: the pack of each checkpoint this writer saved, newest first (the newest few)
+        self.saved: list[str] = []
+
+    def split(self, state: Any) -> tuple[Any, dict[str, Any]]:
+        """``(state with references, the chunk table)``, the chunks it needs on disk (flushed).
+
+        Raises:
+            OSError: a chunk could not be written (the pack is cut back to where it was).
+        """
+        order: list[bytes] = []
+        index: dict[bytes, int] = {}
+        data_of: dict[bytes, memoryview] = {}
+
+        def place(digest: bytes, data: memoryview) -> int:
+            if digest not in index:
+                index[digest] = len(order)
+                order.append(digest)
+                data_of[digest] = data
+            return index[digest]
+
+        tree = split_state(state, place)
+        live = sum(len(data_of[d]) for d in order)
+        new = [d for d in order if d not in self.where]
+        added = sum(len(data_of[d]) for d in new)
+        if self.pack is None or self.size + added > COMPACT_RATIO * max(live, 1):
+            self._begin()
+            new = order
+        self._append([(d, data_of[d]) for d in new])
+        assert self.pack is not None
+        chunks = Chunks(self.pack.name)
+        for digest in order:
+            offset, length = self.where[digest]
+            chunks.digests.append(digest)
+            chunks.offsets.append(offset)
+            chunks.lengths.append(length)
+        return tree, chunks.table()
+
+    def _begin(self) -> None:
+        existing = pack_paths(self.run_dir)
+        number = (pack_number(existing[-1].name) or 0) + 1 if existing else 0
+        self.pack, self.size, self.where = self.run_dir / pack_name(number), 0, {}
+
+    def _append(self, chunks: list[tuple[bytes, memoryview]]) -> None:
+        assert self.pack is not None
+        if not chunks:
+            return  # a checkpoint with no chunks never reads its pack
+        created = not self.pack.exists()
+        fd = os.open(self.pack, os.O_WRONLY | os.O_CREAT | os.O_APPEND, file_mode(self.pack))
+        try:
+            start = os.lseek(fd, 0, os.SEEK_END)
+            try:
+                for _, data in chunks:
+                    rundir._write_all(fd, data)
+                os.fsync(fd)
+            except BaseException:
+                os.ftruncate(fd, start)  # a full disk: leave the pack as it was
+                raise
+        finally:
+            os.close(fd)
+        if created:
+            sync_dir(self.run_dir)
+        offset = start
+        for digest, data in chunks:
+            self.where[digest] = (offset, len(data))
+            offset += len(data)
+        self.size = offset
+
+
+def read_chunks(run_dir: Path, table: dict[str, Any], checkpoint: Path) -> Callable[[int], bytes]:
+    """``chunk(index)``: the verified bytes of a chunk of ``table`` (a checkpoint's).
+
+    Raises:
+        DamagedFileError: the pack is missing or cannot be read, or a chunk's digest does not
+            match (torn or altered); it names the checkpoint, and the pack.
+    """
+    pack = Path(run_dir) / str(table["pack"])
+    read: list[bytes] = []
+
+    def data() -> bytes:  # read once, when a chunk is first asked for
+        if not read:
+            try:
+                read.append(pack.read_bytes())
+            except OSError as exc:
+                raise DamagedFileError(
+                    checkpoint, f"its chunks' file {pack.name} cannot be read "
+                    f"({exc.strerror or exc})"
+                ) from None  # fmt: skip
+        return read[0]
+
+    digests = table["digests"].contiguous().numpy().tobytes()
+    offsets, lengths = table["offsets"].tolist(), table["lengths"].tolist()
+
+    def chunk(i: int) -> bytes:
+        piece = data()[offsets[i] : offsets[i] + lengths[i]]
+        digest = digests[32 * i : 32 * i + 32]
+        if len(piece) != lengths[i] or hashlib.sha256(piece).digest() != digest:
+            raise DamagedFileError(
+                checkpoint, f"a chunk of it in {pack.name} is torn or was altered (its digest "
+                "does not match)"
+            )  # fmt: skip
+        return piece
+
+    return chunk
+
+
+__all__ = [
+    "COMPACT_RATIO",
+    "MIN_CHUNK_BYTES",
+    "ROW_GROUP_BYTES",
+    "SPLIT_BYTES",
+    "PackWriter",
+    "join_state",
+    "pack_name",
+    "pack_number",
+    "pack_paths",
+    "read_chunks",
+    "split_state",
+]

@@ -1,0 +1,173 @@
+"""Checkpoints whose cost is what changed: the chunk packs of llirl.trainer.packs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+
+from llirl.errors import DamagedFileError
+from llirl.storage import encode
+from llirl.trainer.checkpoint import (
+    checkpoint_paths,
+    discard_checkpoints,
+    find_checkpoint,
+    read_checkpoint,
+    save_checkpoint,
+)
+from llirl.trainer.packs import (
+    COMPACT_RATIO,
+    MIN_CHUNK_BYTES,
+    REF_KEY,
+    PackWriter,
+    pack_paths,
+)
+
+CLUSTERS, F = 12, 128  # a Gram row of 128 x 128 float64 is 128 KiB: one chunk a row
+
+
+def library_state(clusters: int = CLUSTERS) -> dict:
+    """A state shaped like LLIRL's: stacked per-cluster statistics and a list of policies."""
+    g = torch.Generator().manual_seed(0)
+    return {
+        "progress": {"periods_done": 0, "returns": torch.zeros(3, dtype=torch.float64)},
+        "gram": torch.randn(clusters, F, F, dtype=torch.float64, generator=g),
+        "cross": torch.randn(clusters, F, 2, dtype=torch.float64, generator=g),
+        "policies": [
+            {"w": torch.randn(64, 64, generator=g), "b": torch.randn(64, generator=g)}
+            for _ in range(clusters)
+        ],
+        "rng": (torch.randint(0, 255, (5056,), dtype=torch.uint8, generator=g), 3, 1.5),
+    }
+
+
+def same(a, b) -> bool:
+    if isinstance(a, torch.Tensor):
+        return (isinstance(b, torch.Tensor) and a.dtype == b.dtype and a.shape == b.shape
+                and torch.equal(a, b))  # fmt: skip
+    if isinstance(a, dict):
+        return type(a) is type(b) and a.keys() == b.keys() and all(same(a[k], b[k]) for k in a)
+    if isinstance(a, list | tuple):
+        return type(a) is type(b) and len(a) == len(b) and all(map(same, a, b))
+    return a == b
+
+
+def pack_bytes(run_dir: Path) -> int:
+    return sum(p.stat().st_size for p in pack_paths(run_dir))
+
+
+def test_a_checkpoint_reads_back_every_tensor_exactly(tmp_path):
+    base = torch.arange(24, dtype=torch.float32).reshape(4, 6)
+    state = {
+        **library_state(),
+        "dtypes": [torch.ones(200, dtype=d) for d in (torch.bool, torch.int64, torch.float16,
+                                                        torch.bfloat16, torch.complex64)],
+        "views": {"transposed": base.t().repeat(4, 4), "slice": torch.randn(100, 9)[:, 3]},
+        "small": torch.tensor(2.5),
+        "empty": torch.zeros(0, 7),
+    }  # fmt: skip
+    save_checkpoint(tmp_path, state)
+    back = read_checkpoint(tmp_path / "checkpoint.pt")
+    assert back.pop("format") == 3
+    assert same(back, state)
+    stored = (tmp_path / "checkpoint.pt").stat().st_size
+    assert stored < 20_000 < pack_bytes(tmp_path)  # the tensors are in the pack
+
+
+def test_a_period_that_changes_one_cluster_writes_that_cluster(tmp_path):
+    state, writer = library_state(), PackWriter(tmp_path)
+    save_checkpoint(tmp_path, state, packs=writer)
+    first = pack_bytes(tmp_path)
+    state["gram"][5] += 1.0
+    state["policies"][5]["w"] += 1.0
+    state["progress"]["periods_done"] = 1
+    save_checkpoint(tmp_path, state, packs=writer)
+    added = pack_bytes(tmp_path) - first
+    # one Gram row (128 KiB) and one policy weight (16 KiB); the untouched 11 are not rewritten
+    assert added == F * F * 8 + 64 * 64 * 4
+    assert same(read_checkpoint(tmp_path / "checkpoint.pt")["gram"], state["gram"])
+    older = read_checkpoint(tmp_path / "checkpoint.1.pt")
+    assert older["progress"]["periods_done"] == 0 and float(older["gram"][5, 0, 0]) == float(
+        state["gram"][5, 0, 0] - 1.0
+    )
+
+
+def test_the_pack_is_compacted_and_old_packs_go_once_no_checkpoint_needs_them(tmp_path):
+    state, writer = library_state(), PackWriter(tmp_path)
+    live = None
+    for period in range(40):
+        state["gram"][period % CLUSTERS] += 1.0
+        state["progress"]["periods_done"] = period
+        save_checkpoint(tmp_path, state, keep=2, packs=writer)
+        live = live or pack_bytes(tmp_path)
+        # never more than the ring's two packs, each at most COMPACT_RATIO times what it needs
+        assert len(pack_paths(tmp_path)) <= 2
+        assert pack_bytes(tmp_path) <= 2 * COMPACT_RATIO * live + 1
+    assert len({p.name for p in pack_paths(tmp_path)}) >= 1
+    names = [p.name for p in pack_paths(tmp_path)]
+    assert names[-1] != "chunks.0.pack"  # it was compacted into a new pack at least once
+    for path in checkpoint_paths(tmp_path):
+        assert same(read_checkpoint(path)["policies"], state["policies"])
+    discard_checkpoints(tmp_path)
+    assert pack_paths(tmp_path) == [] and checkpoint_paths(tmp_path) == []
+
+
+def test_a_new_writer_begins_a_new_pack_and_leaves_the_old_one_to_the_ring(tmp_path):
+    state = library_state()
+    save_checkpoint(tmp_path, state, packs=PackWriter(tmp_path))
+    save_checkpoint(tmp_path, state, packs=PackWriter(tmp_path))  # a resumed process
+    assert [p.name for p in pack_paths(tmp_path)] == ["chunks.0.pack", "chunks.1.pack"]
+    save_checkpoint(tmp_path, state, packs=PackWriter(tmp_path))  # chunks.0 is out of the ring
+    assert [p.name for p in pack_paths(tmp_path)] == ["chunks.1.pack", "chunks.2.pack"]
+
+
+def test_a_torn_pack_costs_the_newest_checkpoint_only(tmp_path):
+    state, writer = library_state(), PackWriter(tmp_path)
+    save_checkpoint(tmp_path, state, packs=writer)
+    size = pack_bytes(tmp_path)
+    state["gram"][0] += 1.0
+    state["progress"]["periods_done"] = 1
+    save_checkpoint(tmp_path, state, packs=writer)
+    (pack,) = pack_paths(tmp_path)
+    with open(pack, "r+b") as f:  # the new chunk's write was cut short
+        f.truncate(size + 100)
+    with pytest.raises(DamagedFileError, match=r"chunk of it in chunks\.0\.pack is torn"):
+        read_checkpoint(tmp_path / "checkpoint.pt")
+    found = find_checkpoint(tmp_path)
+    assert found is not None and found.path.name == "checkpoint.1.pt"
+    assert found.state["progress"]["periods_done"] == 0
+    assert [p.name for p, _ in found.skipped] == ["checkpoint.pt"]
+
+
+def test_an_altered_or_missing_pack_is_named(tmp_path):
+    save_checkpoint(tmp_path, library_state())
+    (pack,) = pack_paths(tmp_path)
+    data = bytearray(pack.read_bytes())
+    data[1000] ^= 1
+    pack.write_bytes(bytes(data))
+    with pytest.raises(DamagedFileError, match="torn or was altered") as refused:
+        read_checkpoint(tmp_path / "checkpoint.pt")
+    assert "checkpoint.pt" in str(refused.value)
+    pack.unlink()
+    with pytest.raises(DamagedFileError, match=r"chunks' file chunks\.0\.pack cannot be read"):
+        read_checkpoint(tmp_path / "checkpoint.pt")
+
+
+def test_a_checkpoint_of_the_previous_format_is_read_as_it_is(tmp_path):
+    state = library_state()
+    (tmp_path / "checkpoint.pt").write_bytes(encode({"format": 2, **state}))
+    back = read_checkpoint(tmp_path / "checkpoint.pt")
+    assert back.pop("format") == 2 and same(back, state)
+    (tmp_path / "checkpoint.pt").write_bytes(encode({"format": 1, **state}))
+    with pytest.raises(DamagedFileError, match="checkpoint format 1, this version reads 2 and 3"):
+        read_checkpoint(tmp_path / "checkpoint.pt")
+
+
+def test_small_tensors_stay_in_the_checkpoint_and_the_reserved_key_is_refused(tmp_path):
+    small = torch.zeros(MIN_CHUNK_BYTES // 8 - 1, dtype=torch.float64)
+    save_checkpoint(tmp_path, {"small": small})
+    assert pack_paths(tmp_path) == []  # nothing to put in a pack
+    assert same(read_checkpoint(tmp_path / "checkpoint.pt")["small"], small)
+    with pytest.raises(ValueError, match=REF_KEY):
+        save_checkpoint(tmp_path, {"x": {REF_KEY: 1}})
