@@ -9,7 +9,9 @@ hooks, logger, run files); the reference is a bare loop over tensors with no ten
 torchrl. Rounds alternate between the two so that machine noise hits both alike; the medians of
 the per-iteration times and their ratio are printed. Then, in units of the project's (CA) policy
 iteration: the cost of LLIRL's period-start inference (exploration and EM) over a run of
-``bench.inference_periods`` periods, one Adaptive policy iteration and one MAML meta-iteration.
+``bench.inference_periods`` periods, and of its start comparison (the rollouts of up to three
+candidate policies, at the periods that run it), one Adaptive policy iteration and one MAML
+meta-iteration.
 
 For each robot of ``bench.locomotion``: control steps per second of the batched
 :class:`~llirl.envs.LocomotionEnv` at ``m`` rows against a plain loop of ``mujoco.mj_step`` over
@@ -115,8 +117,9 @@ def baseline_iterations(cfg: DictConfig, name: str, n: int) -> tuple[float, floa
     return (total - pretrain) / n, pretrain / n
 
 
-def llirl_inference(cfg: DictConfig, periods: int) -> list[float]:
-    """Seconds of LLIRL's period-start inference (exploration + EM) over ``periods`` periods."""
+def llirl_inference(cfg: DictConfig, periods: int) -> tuple[list[float], list[float]]:
+    """Seconds of LLIRL's period-start inference (exploration + EM) and of its start comparison,
+    each period of ``periods``."""
     run_cfg = with_method(cfg, "llirl")
     run_cfg.schedule.num_periods = periods
     run_cfg.schedule.tasks_file = None
@@ -124,7 +127,8 @@ def llirl_inference(cfg: DictConfig, periods: int) -> list[float]:
     with tempfile.TemporaryDirectory() as tmp:
         build_run(run_cfg, tmp).train()
         lines = (Path(tmp) / CLUSTERS_FILE).read_text().splitlines()
-        return [json.loads(line)["inference_s"] for line in lines]
+        records = [json.loads(line) for line in lines]
+        return [r["inference_s"] for r in records], [r["start_s"] for r in records]
 
 
 def evaluation_share(cfg: DictConfig, t_iteration: float) -> tuple[float, float, int]:
@@ -243,12 +247,15 @@ def main(cfg: DictConfig) -> float:
     )
     periods = int(cfg.bench.inference_periods)
     if periods:
-        times = llirl_inference(cfg, periods)
+        times, starts = llirl_inference(cfg, periods)
         med, worst = statistics.median(times), max(times)
+        compared = [t for t in starts if t > 0]
         print(
             f"LLIRL period-start inference over {periods} periods: median {1e3 * med:.0f} ms "
             f"({med / t_ours:.1f} CA policy iterations), max {1e3 * worst:.0f} ms "
-            f"({worst / t_ours:.1f})"
+            f"({worst / t_ours:.1f}); its start comparison ran in {len(compared)} periods: "
+            f"median {statistics.median(compared or [0.0]) / t_ours:.1f}, max "
+            f"{max(compared or [0.0]) / t_ours:.1f} CA policy iterations"
         )
     share, per_task, count = evaluation_share(cfg, t_ours)
     if count:

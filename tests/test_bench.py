@@ -20,6 +20,6 @@ def test_bench_prints_every_timing(tmp_path):
     assert proc.returncode == 0, proc.stderr
     out = proc.stdout
     assert re.search(r"policy iteration .* ratio \d+\.\d\d", out)
-    assert "LLIRL period-start inference over 2 periods" in out
+    assert "LLIRL period-start inference over 2 periods" in out and "start comparison ran in" in out
     assert "Adaptive policy iteration" in out and "MAML meta-iteration" in out
     assert re.search(r"halfcheetah \(m=4\): batched env .* ratio \d+\.\d\d; PPO iteration", out)

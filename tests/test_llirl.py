@@ -145,7 +145,8 @@ def test_no_look_ahead(tmp_path):
     a = [json.loads(x) for x in (tmp_path / "a/clusters.jsonl").read_text().splitlines()]
     b = [json.loads(x) for x in (tmp_path / "b/clusters.jsonl").read_text().splitlines()][:2]
     for ra, rb in zip(a, b, strict=True):
-        ra.pop("inference_s"), rb.pop("inference_s")
+        for timing in ("inference_s", "start_s"):
+            ra.pop(timing), rb.pop(timing)
         assert ra == rb
 
 

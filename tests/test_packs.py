@@ -9,6 +9,7 @@ import torch
 
 from llirl.errors import DamagedFileError
 from llirl.storage import encode
+from llirl.trainer import packs
 from llirl.trainer.checkpoint import (
     checkpoint_paths,
     discard_checkpoints,
@@ -17,7 +18,6 @@ from llirl.trainer.checkpoint import (
     save_checkpoint,
 )
 from llirl.trainer.packs import (
-    COMPACT_RATIO,
     MIN_CHUNK_BYTES,
     REF_KEY,
     PackWriter,
@@ -84,7 +84,8 @@ def test_a_period_that_changes_one_cluster_writes_that_cluster(tmp_path):
     state["progress"]["periods_done"] = 1
     save_checkpoint(tmp_path, state, packs=writer)
     added = pack_bytes(tmp_path) - first
-    # one Gram row (128 KiB) and one policy weight (16 KiB); the untouched 11 are not rewritten
+    # one Gram row (128 KiB) and one policy weight (16 KiB); the untouched 11 are not rewritten,
+    # nor the rows of the cross statistics' other groups
     assert added == F * F * 8 + 64 * 64 * 4
     assert same(read_checkpoint(tmp_path / "checkpoint.pt")["gram"], state["gram"])
     older = read_checkpoint(tmp_path / "checkpoint.1.pt")
@@ -93,24 +94,40 @@ def test_a_period_that_changes_one_cluster_writes_that_cluster(tmp_path):
     )
 
 
-def test_the_pack_is_compacted_and_old_packs_go_once_no_checkpoint_needs_them(tmp_path):
+def test_a_long_run_writes_what_changes_and_keeps_the_disk_bounded(tmp_path, monkeypatch):
+    """Packs close at SEGMENT_BYTES; the hot chunks move on, a closed pack mostly out of use is
+    cleaned, and no save rewrites the library."""
+    monkeypatch.setattr(packs, "SEGMENT_BYTES", 1 << 20)
     state, writer = library_state(), PackWriter(tmp_path)
-    live = None
-    for period in range(40):
-        state["gram"][period % CLUSTERS] += 1.0
+    save_checkpoint(tmp_path, state, keep=2, packs=writer)
+    live = pack_bytes(tmp_path)
+    appended = []
+    for period in range(1, 80):
+        state["gram"][period % 3] += 1.0  # three hot clusters, nine never touched again
+        state["policies"][period % 3]["w"] += 1.0
         state["progress"]["periods_done"] = period
+        before = sum(writer.sizes.values())
         save_checkpoint(tmp_path, state, keep=2, packs=writer)
-        live = live or pack_bytes(tmp_path)
-        # never more than the ring's two packs, each at most COMPACT_RATIO times what it needs
-        assert len(pack_paths(tmp_path)) <= 2
-        assert pack_bytes(tmp_path) <= 2 * COMPACT_RATIO * live + 1
-    assert len({p.name for p in pack_paths(tmp_path)}) >= 1
-    names = [p.name for p in pack_paths(tmp_path)]
-    assert names[-1] != "chunks.0.pack"  # it was compacted into a new pack at least once
-    for path in checkpoint_paths(tmp_path):
-        assert same(read_checkpoint(path)["policies"], state["policies"])
+        appended.append(sum(writer.sizes.values()) - before)
+        assert pack_bytes(tmp_path) <= 2 * live + 2 * packs.SEGMENT_BYTES
+    changed = F * F * 8 + 64 * 64 * 4
+    assert sorted(appended)[len(appended) // 2] == changed  # the median save: what changed
+    assert max(appended) < live / 2  # a cleaning copies a few chunks, never the library
+    assert len(pack_paths(tmp_path)) >= 2
+    newest, older = (read_checkpoint(path) for path in checkpoint_paths(tmp_path))
+    assert same(newest["gram"], state["gram"]) and same(newest["policies"], state["policies"])
+    assert older["progress"]["periods_done"] == 78
     discard_checkpoints(tmp_path)
     assert pack_paths(tmp_path) == [] and checkpoint_paths(tmp_path) == []
+
+
+def test_a_chunk_met_again_after_its_pack_was_cleaned_is_written_anew(tmp_path, monkeypatch):
+    monkeypatch.setattr(packs, "SEGMENT_BYTES", 1)  # every save begins a new pack
+    writer = PackWriter(tmp_path)
+    a, b = {"w": torch.zeros(1000)}, {"w": torch.ones(1000)}
+    for state in (a, b, b, b, a):  # a's pack is cleaned while b's are written; then a returns
+        save_checkpoint(tmp_path, state, keep=1, packs=writer)
+    assert same(read_checkpoint(tmp_path / "checkpoint.pt")["w"], a["w"])
 
 
 def test_a_new_writer_begins_a_new_pack_and_leaves_the_old_one_to_the_ring(tmp_path):

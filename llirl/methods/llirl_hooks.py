@@ -256,7 +256,9 @@ class ClusterInferenceHook(TrainerHookBase):
         last = self.library.active  # the cluster whose policy the actor holds, if any
         while len(self.library) < self.mixture.num_clusters:
             self.library.add(*self._new_policy(result))
+        inferred = time.perf_counter()
         begin, start_returns, compare_steps = self._choose_start(result.cluster, last)
+        compared = time.perf_counter()
         steps += compare_steps
         if begin == "cluster":
             self.library.load(result.cluster, self.actor, self.optimizer)
@@ -275,7 +277,8 @@ class ClusterInferenceHook(TrainerHookBase):
             "start": begin,
             "start_returns": start_returns,
             "explore_steps": steps,
-            "inference_s": round(time.perf_counter() - start, 4),
+            "inference_s": round(inferred - start, 4),  # exploration and inference
+            "start_s": round(compared - inferred, 4),  # the start comparison's rollouts
             **new_cluster_margin(result),
         }
         if self.on_result is not None:

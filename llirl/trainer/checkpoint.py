@@ -114,23 +114,23 @@ def save_checkpoint(
     for old in ring[int(keep) - 1 :]:
         if (checkpoint_age(old.name) or 0) > min(len(ring), int(keep) - 1):
             old.unlink(missing_ok=True)
-    writer.saved = [str(table["pack"]), *writer.saved][: int(keep)]
+    writer.saved = [list(table["packs"]), *writer.saved][: int(keep)]
     _drop_unused_packs(run_dir, writer.saved)
     return path
 
 
-def _drop_unused_packs(run_dir: Path, saved: list[str]) -> None:
+def _drop_unused_packs(run_dir: Path, saved: list[list[str]]) -> None:
     """Deletes the packs that no readable checkpoint of the ring refers to. ``saved``: the
     packs of the newest checkpoints, which this process wrote; the ring's older ones (written
     before a resume) are read for theirs."""
-    used = set(saved)
+    used = {name for packs in saved for name in packs}
     for path in checkpoint_paths(run_dir)[len(saved) :]:
         try:
             stored = read_verified(path)
         except DamagedFileError:
             continue  # a damaged checkpoint is never read; what it referred to may go
         if isinstance(stored, dict) and isinstance(stored.get("chunks"), dict):
-            used.add(str(stored["chunks"].get("pack")))
+            used.update(str(name) for name in stored["chunks"].get("packs", ()))
     for pack in pack_paths(run_dir):
         if pack.name not in used:
             pack.unlink(missing_ok=True)

@@ -6,14 +6,18 @@ period grow with the library (140 MB at 178 clusters). So a checkpoint keeps its
 its own verified file (:mod:`llirl.storage`) and moves every tensor of at least
 :data:`MIN_CHUNK_BYTES` into *chunks*: the tensor's raw bytes (a large stacked tensor cut along
 its first dimension into groups of about :data:`ROW_GROUP_BYTES`, so that a period touching one
-cluster changes one group), each named by its SHA-256 digest. Chunks live in an append-only
-*pack* beside the checkpoints (``chunks.<n>.pack``); a save appends only the chunks no
-checkpoint of this pack holds yet, so its cost is what the period changed.
+cluster changes one group), each named by its SHA-256 digest. Chunks live in append-only
+*packs* beside the checkpoints (``chunks.<n>.pack``); a save appends to the newest pack only the
+chunks no pack of this writer holds yet, so its cost is what the period changed.
 
-The pack only grows; when it holds more than :data:`COMPACT_RATIO` times the bytes the newest
-checkpoint needs, the save writes a new pack with just those (a whole snapshot, now and then:
-amortised, about what a period changes). A pack is deleted once no checkpoint of the ring
-refers to it.
+A pack is closed when it reaches :data:`SEGMENT_BYTES`, and the next save begins a new one. The
+chunks that change often (the live policy, the clusters a period touches) are rewritten in the
+newest pack, so an older pack's bytes go out of use while the chunks of clusters nobody visits
+stay where they are. When less than :data:`CLEAN_BELOW` of a closed pack is still in use, a save
+copies those chunks into the newest pack (a log-structured store's cleaning; amortised, a small
+share of what a period changes), and the pack is deleted once no checkpoint of the ring refers
+to it. A pack on disk is thus at most :data:`SEGMENT_BYTES` of which any part may be out of use,
+or closed and at least :data:`CLEAN_BELOW` in use; no save ever rewrites the whole library.
 
 What holds (docs/reliability.md): the pack is appended and flushed before the checkpoint that
 refers to it is written, so a kill or a full disk in between leaves the older checkpoints whole
@@ -42,11 +46,14 @@ from llirl.rundir import file_mode, sync_dir
 #: Tensors at least this large (bytes) are stored as chunks; smaller ones stay in the checkpoint.
 MIN_CHUNK_BYTES = 256
 #: A tensor larger than this (bytes) is cut along its first dimension into chunks ...
-SPLIT_BYTES = 1 << 20
+SPLIT_BYTES = 64 << 10
 #: ... of about this many bytes (whole rows; one row when a row is larger).
 ROW_GROUP_BYTES = 64 << 10
-#: A new pack is begun when the current one would exceed this many times the live bytes.
-COMPACT_RATIO = 2.0
+#: A pack is closed at this size (bytes); the next save begins a new one.
+SEGMENT_BYTES = 64 << 20
+#: A closed pack of which less than this share is still in use is cleaned: its chunks in use are
+#: copied into the newest pack.
+CLEAN_BELOW = 0.5
 #: The key of the dict that stands in for a tensor moved into chunks.
 REF_KEY = "llirl.chunks"
 
@@ -94,19 +101,29 @@ def _pieces(tensor: torch.Tensor) -> Iterator[memoryview]:
 
 @dataclass
 class Chunks:
-    """The chunks one checkpoint refers to: their digests and where they lie in ``pack``."""
+    """The chunks one checkpoint refers to: their digests and where they lie (``packs[i]``)."""
 
-    pack: str
+    packs: list[str] = field(default_factory=list)
+    pack_of: list[int] = field(default_factory=list)
     digests: list[bytes] = field(default_factory=list)
     offsets: list[int] = field(default_factory=list)
     lengths: list[int] = field(default_factory=list)
 
+    def add(self, digest: bytes, pack: str, offset: int, length: int) -> None:
+        if pack not in self.packs:
+            self.packs.append(pack)
+        self.pack_of.append(self.packs.index(pack))
+        self.digests.append(digest)
+        self.offsets.append(offset)
+        self.lengths.append(length)
+
     def table(self) -> dict[str, Any]:
-        """As stored in the checkpoint (three tensors, however many chunks)."""
+        """As stored in the checkpoint (the pack names and four tensors, however many chunks)."""
         count = len(self.digests)
         digests = torch.tensor(list(b"".join(self.digests)), dtype=torch.uint8)
         return {
-            "pack": self.pack,
+            "packs": list(self.packs),
+            "pack_of": torch.tensor(self.pack_of, dtype=torch.int64),
             "digests": digests.reshape(count, 32),
             "offsets": torch.tensor(self.offsets, dtype=torch.int64),
             "lengths": torch.tensor(self.lengths, dtype=torch.int64),
@@ -147,17 +164,19 @@ def join_state(state: Any, chunk: Callable[[int], bytes]) -> Any:
 class PackWriter:
     """Writes the chunks of a run directory's checkpoints (one per run directory and process).
 
-    It knows the chunks of the pack it appends to; a new writer (a process that resumes) begins
-    a new pack with everything, so that it never trusts bytes it did not write.
+    It knows where the chunks it wrote lie; a new writer (a process that resumes) begins a new
+    pack with everything, so that it never trusts bytes it did not write.
     """
 
     def __init__(self, run_dir: Path) -> None:
         self.run_dir = Path(run_dir)
-        self.pack: Path | None = None
-        self.size = 0
-        self.where: dict[bytes, tuple[int, int]] = {}
-        #: the pack of each checkpoint this writer saved, newest first (the newest few)
-        self.saved: list[str] = []
+        #: the pack appended to, and the size of each pack this writer wrote
+        self.newest: Path | None = None
+        self.sizes: dict[str, int] = {}
+        #: digest -> (pack name, offset, length) of every chunk this writer holds on disk
+        self.where: dict[bytes, tuple[str, int, int]] = {}
+        #: the packs of each checkpoint this writer saved, newest first (the newest few)
+        self.saved: list[list[str]] = []
 
     def split(self, state: Any) -> tuple[Any, dict[str, Any]]:
         """``(state with references, the chunk table)``, the chunks it needs on disk (flushed).
@@ -177,33 +196,45 @@ class PackWriter:
             return index[digest]
 
         tree = split_state(state, place)
-        live = sum(len(data_of[d]) for d in order)
-        new = [d for d in order if d not in self.where]
-        added = sum(len(data_of[d]) for d in new)
-        if self.pack is None or self.size + added > COMPACT_RATIO * max(live, 1):
+        if self.newest is None or self.sizes[self.newest.name] >= SEGMENT_BYTES:
             self._begin()
-            new = order
+        assert self.newest is not None
+        cleaned = self._to_clean(order)
+        new = [d for d in order if d not in self.where or self.where[d][0] in cleaned]
         self._append([(d, data_of[d]) for d in new])
-        assert self.pack is not None
-        chunks = Chunks(self.pack.name)
+        if cleaned:  # forget them: a chunk met again later is written anew
+            for name in cleaned:
+                del self.sizes[name]
+            self.where = {d: w for d, w in self.where.items() if w[0] not in cleaned}
+        chunks = Chunks()
         for digest in order:
-            offset, length = self.where[digest]
-            chunks.digests.append(digest)
-            chunks.offsets.append(offset)
-            chunks.lengths.append(length)
+            chunks.add(digest, *self.where[digest])
         return tree, chunks.table()
+
+    def _to_clean(self, order: list[bytes]) -> set[str]:
+        """The closed packs less than :data:`CLEAN_BELOW` of which the state uses."""
+        used = dict.fromkeys(self.sizes, 0)
+        for digest in order:
+            if digest in self.where:
+                pack, _, length = self.where[digest]
+                used[pack] += length
+        newest = self.newest.name if self.newest is not None else None
+        return {name for name, size in self.sizes.items()
+                if name != newest and used[name] < CLEAN_BELOW * size}  # fmt: skip
 
     def _begin(self) -> None:
         existing = pack_paths(self.run_dir)
         number = (pack_number(existing[-1].name) or 0) + 1 if existing else 0
-        self.pack, self.size, self.where = self.run_dir / pack_name(number), 0, {}
+        self.newest = self.run_dir / pack_name(number)
+        self.sizes[self.newest.name] = 0
 
     def _append(self, chunks: list[tuple[bytes, memoryview]]) -> None:
-        assert self.pack is not None
+        assert self.newest is not None
         if not chunks:
-            return  # a checkpoint with no chunks never reads its pack
-        created = not self.pack.exists()
-        fd = os.open(self.pack, os.O_WRONLY | os.O_CREAT | os.O_APPEND, file_mode(self.pack))
+            return
+        pack = self.newest
+        created = not pack.exists()
+        fd = os.open(pack, os.O_WRONLY | os.O_CREAT | os.O_APPEND, file_mode(pack))
         try:
             start = os.lseek(fd, 0, os.SEEK_END)
             try:
@@ -219,9 +250,9 @@ class PackWriter:
             sync_dir(self.run_dir)
         offset = start
         for digest, data in chunks:
-            self.where[digest] = (offset, len(data))
+            self.where[digest] = (pack.name, offset, len(data))
             offset += len(data)
-        self.size = offset
+        self.sizes[pack.name] = offset
 
 
 def read_chunks(run_dir: Path, table: dict[str, Any], checkpoint: Path) -> Callable[[int], bytes]:
@@ -231,30 +262,31 @@ def read_chunks(run_dir: Path, table: dict[str, Any], checkpoint: Path) -> Calla
         DamagedFileError: the pack is missing or cannot be read, or a chunk's digest does not
             match (torn or altered); it names the checkpoint, and the pack.
     """
-    pack = Path(run_dir) / str(table["pack"])
-    read: list[bytes] = []
+    names = [str(name) for name in table["packs"]]
+    read: dict[int, bytes] = {}
 
-    def data() -> bytes:  # read once, when a chunk is first asked for
-        if not read:
+    def data(pack: int) -> bytes:  # each pack read once, when a chunk of it is first asked for
+        if pack not in read:
             try:
-                read.append(pack.read_bytes())
+                read[pack] = (Path(run_dir) / names[pack]).read_bytes()
             except OSError as exc:
                 raise DamagedFileError(
-                    checkpoint, f"its chunks' file {pack.name} cannot be read "
+                    checkpoint, f"its chunks' file {names[pack]} cannot be read "
                     f"({exc.strerror or exc})"
                 ) from None  # fmt: skip
-        return read[0]
+        return read[pack]
 
     digests = table["digests"].contiguous().numpy().tobytes()
-    offsets, lengths = table["offsets"].tolist(), table["lengths"].tolist()
+    pack_of, offsets = table["pack_of"].tolist(), table["offsets"].tolist()
+    lengths = table["lengths"].tolist()
 
     def chunk(i: int) -> bytes:
-        piece = data()[offsets[i] : offsets[i] + lengths[i]]
+        piece = data(pack_of[i])[offsets[i] : offsets[i] + lengths[i]]
         digest = digests[32 * i : 32 * i + 32]
         if len(piece) != lengths[i] or hashlib.sha256(piece).digest() != digest:
             raise DamagedFileError(
-                checkpoint, f"a chunk of it in {pack.name} is torn or was altered (its digest "
-                "does not match)"
+                checkpoint, f"a chunk of it in {names[pack_of[i]]} is torn or was altered (its "
+                "digest does not match)"
             )  # fmt: skip
         return piece
 
@@ -262,9 +294,10 @@ def read_chunks(run_dir: Path, table: dict[str, Any], checkpoint: Path) -> Calla
 
 
 __all__ = [
-    "COMPACT_RATIO",
+    "CLEAN_BELOW",
     "MIN_CHUNK_BYTES",
     "ROW_GROUP_BYTES",
+    "SEGMENT_BYTES",
     "SPLIT_BYTES",
     "PackWriter",
     "join_state",

@@ -1,7 +1,9 @@
 """The long run's cost over its life, from the run directory and sample.sh's log.
 
 python docs/results/long_run/figure.py <samples file> <run dir> <out stem> [start:end ...]
-(start:end: unix times when other work shared the machine, shaded).
+(start:end: unix times when other work shared the machine, shaded). Prints the table of
+docs/results.md: per window of periods, seconds and bytes written a period, clusters, disk and
+resident memory.
 """
 
 import sys
@@ -11,22 +13,36 @@ import numpy as np
 
 from llirl.report.figures import new_figure, save_figure, text_outside
 
-samples = np.loadtxt(sys.argv[1])  # unix time, periods done, checkpoint bytes, RSS kB
+# unix time, periods done, checkpoint.pt bytes, RSS kB, bytes written so far, pack bytes
+samples = np.loadtxt(sys.argv[1])
 run, out = Path(sys.argv[2]), Path(sys.argv[3])
 busy = [tuple(map(float, b.split(":"))) for b in sys.argv[4:]]  # unix start:end of other work
-t, done, ck, rss = samples.T
+t, done, ck, rss, wrote, packs = samples.T
 nc = np.loadtxt(run / "logs/scalars/lifelong/num_clusters.csv", delimiter=",", skiprows=1)
+
+
+def per_period(values: np.ndarray, lo: float, hi: float) -> float:
+    """The mean increase of ``values`` (sampled with ``done``) a period between ``lo`` and ``hi``."""
+    a, b = np.interp([lo, hi], done, values)
+    return (b - a) / (hi - lo)
+
+
+edges = np.arange(25, done.max() + 1, 25)
 fig = new_figure(width=10, height=2.9)
 axes = fig.subplots(1, 4)
-edges = np.arange(50, done.max() + 1, 25)
-at = np.interp(edges, done, t)
-axes[0].plot(edges[1:], np.diff(at) / 25, marker=".")
+centre = (edges[1:] + edges[:-1]) / 2
+# wall time between the samples (the evaluation and the checkpoint included)
+seconds = [per_period(t, a, b) for a, b in zip(edges[:-1], edges[1:], strict=True)]
+axes[0].plot(centre, seconds, marker=".")
 axes[0].set_ylabel("seconds a period")
 axes[1].plot(nc[:, 0] + 1, nc[:, 1])
 axes[1].set_ylabel("clusters L")
-keep = ck > 0
-axes[2].plot(done[keep], ck[keep] / 1e6, marker=".", linestyle="", markersize=3)
-axes[2].set_ylabel("checkpoint.pt (MB)")
+written = [per_period(wrote, a, b) / 1e6 for a, b in zip(edges[:-1], edges[1:], strict=True)]
+axes[2].plot(centre, written, marker=".", label="written a period")
+axes[2].plot(done, (ck + packs) / 1e8, linestyle="", marker=".", markersize=2,
+             label="on disk / 100")  # fmt: skip
+axes[2].set_ylabel("MB")
+axes[2].legend(fontsize=7, frameon=False)
 axes[3].plot(done, rss / 1e3, marker=".", linestyle="", markersize=3)
 axes[3].set_ylabel("resident memory (MB)")
 for ax in axes:
@@ -40,3 +56,10 @@ fig.suptitle(
 )
 save_figure(fig, out, ["png"])
 print("cut:", text_outside(fig))
+clusters_at = dict(zip(nc[:, 0] + 1, nc[:, 1], strict=True))
+print("| periods | seconds a period | MB written a period | clusters L | checkpoint + packs | RSS |")
+for lo, hi in [(25, 50), (100, 125), (475, 500), (900, 1000)]:
+    disk = np.interp(hi, done, ck + packs) / 1e6
+    print(f"| {lo}-{hi} | {per_period(t, lo, hi):.2f} | {per_period(wrote, lo, hi) / 1e6:.2f} | "
+          f"{clusters_at.get(hi, float('nan')):.0f} | {disk:.0f} MB | "
+          f"{np.interp(hi, done, rss) / 1e3:.0f} MB |")  # fmt: skip
