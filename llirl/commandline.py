@@ -134,10 +134,10 @@ def _did_you_mean(key: str, exc: Exception) -> str:
     fields = _schema_fields(node) if node is not None else []
     if not fields and isinstance(node, DictConfig):  # an untyped node: the keys it has
         fields = [str(k) for k in node]
-    return _near(parent, name, fields)
+    return did_you_mean(parent, name, fields)
 
 
-def _near(parent: str, name: str, fields: Sequence[str]) -> str:
+def did_you_mean(parent: str, name: str, fields: Sequence[str]) -> str:
     """``"; did you mean a.b?"`` for the known keys of node ``parent`` near ``name``, or ``""``."""
     close = difflib.get_close_matches(name, fields, n=2, cutoff=0.6)
     prefix = f"{parent}." if parent else ""
@@ -173,7 +173,7 @@ def check_added_keys(cfg: DictConfig, added: Sequence[Override], conf_dir: str |
         raise ConfigError(
             key,
             f"no such setting, so +{key}= would be saved but never read"
-            f"{_near(parent_key, name, fields)} "
+            f"{did_you_mean(parent_key, name, fields)} "
             f"(`python -m pipelines.lifelong --help` lists the settings)",
         )
 

@@ -63,9 +63,11 @@ RUN_FILES: tuple[str, ...] = (
 #: and its resumption: none changes what the run computes (``overwrite``: whether a command may
 #: start over a directory's run; ``checkpoint``: how many checkpoints
 #: are kept; ``method.pretrain_checkpoint_s``: how often MAML saves its meta-training's progress;
-#: runs saved before either existed lack it). The report does not compare them either.
+#: runs saved before either existed lack it; ``bench``: the benchmark's settings, in the configs
+#: of runs saved before they left the run schema, always null). The report does not compare
+#: them either.
 RESUME_FREE_KEYS: tuple[str, ...] = (
-    "resume", "overwrite", "progress", "checkpoint", "method.pretrain_checkpoint_s",
+    "resume", "overwrite", "progress", "checkpoint", "method.pretrain_checkpoint_s", "bench",
 )  # fmt: skip
 
 #: ``summary.json``'s ``status``: only ``"complete"`` means every period is finished.

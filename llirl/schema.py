@@ -69,7 +69,6 @@ class RunSchema:
     progress: bool = True
     resume: bool = False
     overwrite: bool = False
-    bench: Optional[dict[str, Any]] = None  # noqa: UP045  (the settings of pipelines.bench)
 
 
 @dataclass

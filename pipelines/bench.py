@@ -1,6 +1,10 @@
 """Speed of one policy iteration of the lifelong loop against a plain PyTorch loop.
 
-``python -m pipelines.bench [bench.iterations=N bench.rounds=R] [run overrides]``
+``python -m pipelines.bench [bench.iterations=N bench.rounds=R ...] [run overrides]``
+
+The ``bench.*`` settings are the benchmark's own (:class:`BenchSettings`, with what each does);
+every other argument is an override of the run configuration (``conf/config.yaml``), composed
+after :data:`RUN_OVERRIDES` (CA, CSV logging, no evaluation, no output folder).
 
 Both sides do the same work in the same process: ``m`` episodes of ``H`` steps of the navigation
 task with the 2 x 200 Gaussian MLP policy, then one REINFORCE update (SGD, gradient-norm clip).
@@ -24,19 +28,77 @@ from __future__ import annotations
 
 import json
 import statistics
+import sys
 import tempfile
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import cast
 
 import hydra
 import torch
 from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import ConfigKeyError, ValidationError
 
+from llirl.commandline import did_you_mean
 from llirl.envs.locomotion import ROBOTS, LocomotionEnv, Robot
 from llirl.envs.navigation import navigation_step
 from llirl.policies.gaussian import GaussianMLPActor
 from llirl.rundir import CLUSTERS_FILE, Summary
 from llirl.trainer import build_run
+
+
+@dataclass
+class BenchSettings:
+    """The benchmark's settings (``bench.<name>=`` on its command line)."""
+
+    iterations: int = 20  # iterations timed per round and side
+    rounds: int = 5  # alternating rounds; medians are reported
+    inference_periods: int = 50  # periods of the LLIRL inference timing (0: skip it)
+    baseline_iterations: int = 10  # iterations of the Adaptive and MAML timings (0: skip them)
+    #: robots of the MuJoCo timings ([]: skip them)
+    locomotion: list[str] = field(default_factory=lambda: ["hopper", "halfcheetah", "ant"])
+    locomotion_rounds: int = 10  # episodes (100 control steps of m rows) per robot and side
+    ppo_iterations: int = 5  # PPO iterations timed per robot
+    #: the evaluation's share is computed at these settings (the run config's defaults); the
+    #: timed runs themselves do not evaluate
+    eval_every: int = 10
+    eval_probe: int = 5
+
+
+#: The run configuration's overrides before the user's: the policy iteration is timed on CA's
+#: plain loop, logged to CSV, with no evaluation, no progress bar and no output folder.
+RUN_OVERRIDES: tuple[str, ...] = (
+    "method=ca", "logger=csv", "progress=false", "eval.every=0", "hydra/job_logging=disabled",
+    "hydra/hydra_logging=disabled", "hydra.output_subdir=null", "hydra.run.dir=.",
+)  # fmt: skip
+
+
+def bench_settings(args: list[str]) -> tuple[BenchSettings, list[str]]:
+    """``(the bench.* settings of args, the other arguments)``.
+
+    Raises:
+        SystemExit: a ``bench.`` key that is not a setting, or a value of the wrong type (one
+            line naming the setting).
+    """
+    mine = [a.removeprefix("bench.") for a in args if a.startswith("bench.")]
+    schema = OmegaConf.structured(BenchSettings)
+    try:
+        merged = OmegaConf.merge(schema, OmegaConf.from_dotlist(mine))
+    except ConfigKeyError as exc:
+        fields = list(BenchSettings.__dataclass_fields__)
+        hint = did_you_mean("bench", str(exc.key), fields)
+        raise SystemExit(f"error: bench.{exc.key}: no such setting{hint}") from None
+    except ValidationError as exc:  # a value of the wrong type: one line naming the setting
+        raise SystemExit(f"error: bench.{exc.key}: {str(exc).splitlines()[0]}") from None
+    settings = OmegaConf.to_object(merged)
+    assert isinstance(settings, BenchSettings)
+    for robot in settings.locomotion:  # before any timing starts
+        if robot not in ROBOTS:
+            raise SystemExit(
+                f"error: bench.locomotion: unknown robot {robot!r}; valid: {sorted(ROBOTS)}"
+            )
+    return settings, [a for a in args if not a.startswith("bench.")]
 
 
 def plain_iterations(cfg: DictConfig, n: int) -> float:
@@ -131,17 +193,18 @@ def llirl_inference(cfg: DictConfig, periods: int) -> tuple[list[float], list[fl
         return [r["inference_s"] for r in records], [r["start_s"] for r in records]
 
 
-def evaluation_share(cfg: DictConfig, t_iteration: float) -> tuple[float, float, int]:
+def evaluation_share(
+    cfg: DictConfig, t_iteration: float, every: int, probe: int
+) -> tuple[float, float, int]:
     """``(share, seconds per task evaluation, task evaluations)``: the evaluation's share of a
-    paper-protocol LLIRL run (``T`` = 50 periods of 100 iterations) at ``bench.eval_every`` and
-    ``bench.eval_probe`` (the run config's defaults).
+    paper-protocol LLIRL run (``T`` = 50 periods of 100 iterations) evaluating after every
+    ``every``-th period, with ``probe`` probe tasks.
 
     A task evaluation (LLIRL: exploration, scoring, one batch with the chosen policy) is timed on
     a short run that evaluates after every period; a paper run's count follows from the
     protocol: after every ``every``-th period each task seen so far and each probe, and once the
     initial weights on the probes.
     """
-    every, probe = int(cfg.bench.eval_every), int(cfg.bench.eval_probe)
     if every < 1:
         return 0.0, 0.0, 0
     run_cfg = with_method(cfg, "llirl")
@@ -227,11 +290,17 @@ def ppo_iteration(cfg: DictConfig, robot: str, n: int) -> tuple[float, float]:
     return seconds / n, summary["env_steps"] / n
 
 
-@hydra.main(version_base="1.3", config_path="../conf", config_name="bench")
-def main(cfg: DictConfig) -> float:
+#: The settings of this invocation (:func:`main` sets them before Hydra composes the run).
+SETTINGS = BenchSettings()
+
+
+@hydra.main(version_base="1.3", config_path="../conf", config_name="config")
+def run_bench(cfg: DictConfig) -> float:
+    """Prints every timing; returns the policy-iteration ratio."""
+    bench = SETTINGS
     if cfg.get("threads") is not None:
         torch.set_num_threads(int(cfg.threads))
-    n, rounds = int(cfg.bench.iterations), int(cfg.bench.rounds)
+    n, rounds = int(bench.iterations), int(bench.rounds)
     project_iterations(cfg, 3)  # warm-up of both paths
     plain_iterations(cfg, 3)
     ours, plain = [], []
@@ -245,7 +314,7 @@ def main(cfg: DictConfig) -> float:
         f"{rounds} rounds of {n}): project {1e3 * t_ours:.1f} ms, plain PyTorch "
         f"{1e3 * t_plain:.1f} ms, ratio {ratio:.2f}"
     )
-    periods = int(cfg.bench.inference_periods)
+    periods = int(bench.inference_periods)
     if periods:
         times, starts = llirl_inference(cfg, periods)
         med, worst = statistics.median(times), max(times)
@@ -257,14 +326,14 @@ def main(cfg: DictConfig) -> float:
             f"median {statistics.median(compared or [0.0]) / t_ours:.1f}, max "
             f"{max(compared or [0.0]) / t_ours:.1f} CA policy iterations"
         )
-    share, per_task, count = evaluation_share(cfg, t_ours)
+    share, per_task, count = evaluation_share(cfg, t_ours, bench.eval_every, bench.eval_probe)
     if count:
         print(
-            f"evaluation (eval.every={cfg.bench.eval_every}, eval.probe={cfg.bench.eval_probe}): "
+            f"evaluation (eval.every={bench.eval_every}, eval.probe={bench.eval_probe}): "
             f"{1e3 * per_task:.0f} ms per task evaluation, {count} in a paper-protocol LLIRL run "
             f"(T=50, 100 iterations): {100 * share:.1f}% of the run"
         )
-    n_base = int(cfg.bench.baseline_iterations)
+    n_base = int(bench.baseline_iterations)
     if n_base:
         adaptive, _ = baseline_iterations(cfg, "adaptive", n_base)
         _, meta = baseline_iterations(cfg, "maml", n_base)
@@ -274,17 +343,25 @@ def main(cfg: DictConfig) -> float:
             f"{1e3 * meta:.0f} ms ({meta / t_ours:.1f} CA policy iterations)"
         )
     m = int(cfg.train.episodes)
-    for robot in cfg.bench.locomotion:
-        if robot not in ROBOTS:
-            raise SystemExit(f"bench.locomotion: unknown robot {robot!r}; valid: {sorted(ROBOTS)}")
-        ours_rate, plain_rate = locomotion_rates(robot, m, 100, int(cfg.bench.locomotion_rounds))
-        ppo, steps = ppo_iteration(cfg, robot, int(cfg.bench.ppo_iterations))
+    for robot in bench.locomotion:
+        ours_rate, plain_rate = locomotion_rates(cast(Robot, robot), m, 100,
+                                                 int(bench.locomotion_rounds))  # fmt: skip
+        ppo, steps = ppo_iteration(cfg, robot, int(bench.ppo_iterations))
         print(
             f"{robot} (m={m}): batched env {ours_rate:,.0f} control steps/s, plain mj_step loop "
             f"{plain_rate:,.0f}/s, ratio {plain_rate / ours_rate:.2f}; PPO iteration "
             f"({m} episodes of up to 100 steps, {steps:.0f} steps, + update) {1e3 * ppo:.0f} ms"
         )
     return ratio
+
+
+def main() -> None:
+    """The command: the ``bench.*`` settings read apart, the rest handed to Hydra after
+    :data:`RUN_OVERRIDES`."""
+    global SETTINGS
+    SETTINGS, rest = bench_settings(sys.argv[1:])
+    sys.argv = [sys.argv[0], *RUN_OVERRIDES, *rest]
+    run_bench()
 
 
 if __name__ == "__main__":

@@ -6,6 +6,8 @@ import re
 import subprocess
 import sys
 
+import pytest
+
 from tests.conftest import ROOT
 
 
@@ -23,3 +25,22 @@ def test_bench_prints_every_timing(tmp_path):
     assert "LLIRL period-start inference over 2 periods" in out and "start comparison ran in" in out
     assert "Adaptive policy iteration" in out and "MAML meta-iteration" in out
     assert re.search(r"halfcheetah \(m=4\): batched env .* ratio \d+\.\d\d; PPO iteration", out)
+
+
+@pytest.mark.parametrize(
+    ("arg", "said"),
+    [
+        (
+            "bench.iteratons=3",
+            "error: bench.iteratons: no such setting; did you mean bench.iterations",
+        ),
+        ("bench.rounds=x", "error: bench.rounds: Value 'x' of type 'str' could not be converted"),
+        ("bench.locomotion=[dog]", "error: bench.locomotion: unknown robot 'dog'"),
+    ],
+)
+def test_a_bad_bench_setting_is_refused_in_one_line_before_any_timing(tmp_path, arg, said):
+    proc = subprocess.run([sys.executable, "-m", "pipelines.bench", arg], cwd=tmp_path,
+                          env={"PYTHONPATH": str(ROOT), "PATH": ""}, capture_output=True,
+                          text=True, timeout=120)  # fmt: skip
+    assert proc.returncode == 1 and said in proc.stderr and "Traceback" not in proc.stderr
+    assert list(tmp_path.iterdir()) == []
