@@ -27,7 +27,8 @@ def per_period(values: np.ndarray, lo: float, hi: float) -> float:
     return (b - a) / (hi - lo)
 
 
-edges = np.arange(25, done.max() + 1, 25)
+# windows of 50 periods (five evaluations each), the first 25-50
+edges = np.concatenate([[25], np.arange(50, done.max() + 1, 50)])
 fig = new_figure(width=10, height=2.9)
 axes = fig.subplots(1, 4)
 centre = (edges[1:] + edges[:-1]) / 2
@@ -50,8 +51,8 @@ for ax in axes:
     for a, b in busy:
         ax.axvspan(*np.interp([a, b], t, done), color="0.85", linewidth=0)
 fig.suptitle(
-    "LLIRL, 1,000 i.i.d. Type I goals, 1 iteration a period (long_run, seed 0; "
-    "grey: the machine's other core busy)",
+    "LLIRL, 1,000 i.i.d. Type I goals, 1 iteration a period (long_run, seed 0; the other core "
+    "ran another run throughout)",
     fontsize=9,
 )
 save_figure(fig, out, ["png"])

@@ -33,6 +33,7 @@ method:
   explore: null
   new_policy_init: from_best
   start: compare
+  start_margin: 1.0
   keep_optimizer_state: true
   shared: []
   graft:
