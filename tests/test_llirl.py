@@ -589,3 +589,26 @@ def test_the_keys_that_moved_to_the_mixture_group_are_refused_naming_the_new_one
     check_group_choices(
         ["method=llirl", "method/mixture=mlp", "method.mixture.sigma=0.3"], ROOT / "conf"
     )  # the new forms pass
+
+
+def test_records_of_a_checkpoint_of_the_previous_format_are_read(tmp_path):
+    """Format 2 held the records and the evaluation's rows as dicts and lists; format 3 as
+    tensors (one chunk each): either loads into the same records."""
+    from llirl.storage import from_json_tensor
+
+    first, _ = run(tmp_path / "a", "method=llirl", "eval.every=1")
+    state = first.state_dict()["trainer"]
+    method, evaluation = state["method"], state["evaluation"]
+    records = [from_json_tensor(r) for r in method["records"]]
+    assert records == first.method.records and all(isinstance(r, dict) for r in records)
+    old = {**method, "records": records}
+    old_eval = {**evaluation, "rows": [r.tolist() for r in evaluation["rows"]],
+                "records": [from_json_tensor(r) for r in evaluation["records"]]}  # fmt: skip
+    second, _ = run(tmp_path / "b", "method=llirl", "eval.every=1")
+    second.method.load_state_dict(old)
+    second.evaluation.load_state_dict(old_eval)
+    assert second.method.records == first.method.records
+    assert np.array_equal(second.evaluation.rows, first.evaluation.rows, equal_nan=True)
+    assert second.evaluation.records == first.evaluation.records
+    reloaded = second.state_dict()["trainer"]["method"]["records"]
+    assert all(torch.equal(a, b) for a, b in zip(reloaded, method["records"], strict=True))

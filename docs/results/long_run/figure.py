@@ -51,8 +51,8 @@ for ax in axes:
     for a, b in busy:
         ax.axvspan(*np.interp([a, b], t, done), color="0.85", linewidth=0)
 fig.suptitle(
-    "LLIRL, 1,000 i.i.d. Type I goals, 1 iteration a period (long_run, seed 0; the other core "
-    "ran another run throughout)",
+    "LLIRL, 1,000 i.i.d. Type I goals, 1 iteration a period (long_run, seed 0; another run on the "
+    "other core throughout, a third in the grey span)",
     fontsize=9,
 )
 save_figure(fig, out, ["png"])

@@ -84,4 +84,3 @@ checkpoint:
 progress: false
 resume: false
 overwrite: false
-bench: null
