@@ -20,6 +20,8 @@ method:
     prior_precision: null
     min_sigma: 0.05
     noise_dof: null
+    resolution: 0.15
+    candidates: 64
   zeta: 1.0e-09
   normalise: true
   likelihood: ess
@@ -27,10 +29,12 @@ method:
   hard_counts: false
   window: 1
   model: null
+  state_change: true
   explore_episodes: null
   explore: null
   new_policy_init: from_best
   start: compare
+  start_margin: 1.0
   keep_optimizer_state: true
   shared: []
   graft:
@@ -55,7 +59,7 @@ learner:
     _target_: torch.optim.Adam
     lr: 0.001
 logger:
-  _target_: torchrl.record.loggers.CSVLogger
+  _target_: llirl.trainer.csv_logger.HeaderCSVLogger
   exp_name: logs
 seed: 2
 device: cpu
@@ -73,6 +77,7 @@ schedule:
 eval:
   every: 10
   probe: 5
+  tasks: 50
   episodes: null
 train:
   iterations: 200
@@ -86,4 +91,4 @@ checkpoint:
   keep: 2
 progress: false
 resume: false
-bench: null
+overwrite: false
