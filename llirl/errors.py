@@ -113,9 +113,9 @@ class NoIntactCheckpointError(RuntimeError):
         self.run_dir, self.damaged = run_dir, list(damaged)
         files = "; ".join(f"{path}: {reason}" for path, reason in damaged)
         super().__init__(
-            f"no intact checkpoint in {run_dir} ({files}). Choices: resume=false starts the run "
+            f"no intact checkpoint in {run_dir} ({files}). Choices: overwrite=true starts the run "
             "over in this directory (its files are replaced); or put an intact copy of a "
-            "checkpoint back as checkpoint.pt and resume again"
+            "checkpoint (and the chunks.<n>.pack files it names) back and resume again"
         )
 
     def __reduce__(self) -> tuple[type, tuple[object, list[tuple[object, str]]]]:

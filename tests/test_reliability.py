@@ -208,7 +208,7 @@ def test_no_intact_checkpoint_is_refused_naming_the_files_and_the_choices(tmp_pa
     assert "Traceback" not in proc.stderr
     assert f"no intact checkpoint in {run_dir}" in proc.stderr
     assert "checkpoint.pt: empty" in proc.stderr and "checkpoint.1.pt: not a file" in proc.stderr
-    assert "resume=false starts the run over" in proc.stderr
+    assert "overwrite=true starts the run over" in proc.stderr
 
 
 # -------------------------------------------------------------------- 2. never code

@@ -154,6 +154,8 @@ def read_checkpoint(path: Path) -> dict[str, Any]:
         return state
     try:
         return join_state(state, read_chunks(path.parent, table, path))
+    except DamagedFileError:
+        raise
     except (KeyError, ValueError, RuntimeError, TypeError) as exc:
         raise DamagedFileError(path, f"its chunk table cannot be read ({exc})") from None
 
