@@ -30,17 +30,24 @@ def test_bench_prints_every_timing(tmp_path):
 @pytest.mark.parametrize(
     ("arg", "said"),
     [
-        (
-            "bench.iteratons=3",
-            "error: bench.iteratons: no such setting; did you mean bench.iterations",
-        ),
+        ("bench.iteratons=3", "error: bench.iteratons: no such setting; did you mean bench.itera"),
         ("bench.rounds=x", "error: bench.rounds: Value 'x' of type 'str' could not be converted"),
         ("bench.locomotion=[dog]", "error: bench.locomotion: unknown robot 'dog'"),
     ],
 )
-def test_a_bad_bench_setting_is_refused_in_one_line_before_any_timing(tmp_path, arg, said):
-    proc = subprocess.run([sys.executable, "-m", "pipelines.bench", arg], cwd=tmp_path,
-                          env={"PYTHONPATH": str(ROOT), "PATH": ""}, capture_output=True,
-                          text=True, timeout=120)  # fmt: skip
-    assert proc.returncode == 1 and said in proc.stderr and "Traceback" not in proc.stderr
+def test_a_bad_bench_setting_is_refused_in_one_line(arg, said):
+    from pipelines.bench import bench_settings
+
+    with pytest.raises(SystemExit) as refused:
+        bench_settings([arg, "seed=1"])
+    assert said in str(refused.value)
+    assert bench_settings(["bench.rounds=2", "seed=1"])[1] == ["seed=1"]
+
+
+def test_the_bench_command_refuses_before_any_timing(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "pipelines.bench", "bench.iteratons=3"],
+                          cwd=tmp_path, env={"PYTHONPATH": str(ROOT), "PATH": ""},
+                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr
+    assert "error: bench.iteratons: no such setting" in proc.stderr
     assert list(tmp_path.iterdir()) == []

@@ -173,7 +173,12 @@ def test_checkpoint_keep_below_one_is_refused_naming_the_setting(value):
 
 
 @pytest.mark.parametrize(
-    "damage", [pytest.param("truncated", marks=pytest.mark.slow), "random bytes", "torn chunk"]
+    "damage",
+    [
+        pytest.param("truncated", marks=pytest.mark.slow),
+        "random bytes",
+        pytest.param("torn chunk", marks=pytest.mark.slow),  # its unit twin: tests/test_packs.py
+    ],
 )
 def test_a_damaged_newest_checkpoint_resumes_from_the_one_before_bit_identically(
     tmp_path, reference, damage
