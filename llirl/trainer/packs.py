@@ -122,8 +122,11 @@ class Chunks:
 
     def table(self) -> dict[str, Any]:
         """As stored in the checkpoint (the pack names and four tensors, however many chunks)."""
-        count = len(self.digests)
-        digests = torch.tensor(list(b"".join(self.digests)), dtype=torch.uint8)
+        count, raw = len(self.digests), bytearray(b"".join(self.digests))
+        # frombuffer, not a list of ints: the table is made every period, thousands of rows
+        digests = (
+            torch.frombuffer(raw, dtype=torch.uint8) if raw else torch.zeros(0, dtype=torch.uint8)
+        )
         return {
             "packs": list(self.packs),
             "pack_of": torch.tensor(self.pack_of, dtype=torch.int64),
