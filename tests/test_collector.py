@@ -80,3 +80,23 @@ def test_randomising_schedule_draws_new_tasks_per_batch():
     collector.rollout()
     assert len({tuple(r) for r in first.tolist()}) == 4
     assert not torch.equal(first, base.task)
+
+
+def test_gaussian_log_probs_once_a_rollout_equal_those_of_each_step():
+    """A GaussianMLPActor's log-densities, computed once per rollout from the stacked noise, are
+    bit-identical to those its ``sample`` gives step by step (the path of any other policy)."""
+    from llirl.policies.gaussian import GaussianMLPActor
+
+    class StepByStep(GaussianMLPActor):
+        def sample(self, observation):  # overridden: the collector calls it every step
+            return super().sample(observation)
+
+    batches = []
+    for cls in (GaussianMLPActor, StepByStep):
+        torch.manual_seed(0)
+        actor = cls(2, 2, hidden=(8,), generator=torch.Generator().manual_seed(3))
+        batches.append(EpisodeCollector(make_env(horizon=20), actor).rollout())
+    fast, slow = batches
+    assert torch.equal(fast["action"], slow["action"])
+    assert torch.equal(fast["action_log_prob"], slow["action_log_prob"])
+    assert fast["action_log_prob"].shape == fast["collector", "mask"].shape

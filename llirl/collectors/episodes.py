@@ -27,6 +27,7 @@ from torchrl.envs import EnvBase, TransformedEnv
 
 from llirl.collectors.layout import as_episodes
 from llirl.envs.batched import REWARD_INPUT, BatchedTaskEnv
+from llirl.policies.gaussian import GaussianMLPActor
 from llirl.transforms.task_schedule import TaskSchedule
 
 
@@ -136,9 +137,19 @@ class EpisodeCollector(BaseCollector):
         self.batches += 1
         return data
 
+    def _drawer(self) -> Any:
+        """The policy when it draws as :class:`GaussianMLPActor` does (``draw`` and
+        ``noise_log_prob``, ``sample`` not overridden), whose log-densities are then computed
+        once per rollout; else ``None``."""
+        policy = self.policy
+        if isinstance(policy, GaussianMLPActor) and type(policy).sample is GaussianMLPActor.sample:
+            return policy
+        return None
+
     def _fast_rollout(self) -> TensorDictBase:
         env = self._fast_env
         assert env is not None
+        drawer = self._drawer() if self.history == 1 else None
         obs = self.env.reset().get("observation")
         alive = torch.ones(self.num_rows, dtype=torch.bool, device=obs.device)
         steps: list[tuple[Any, ...]] = []
@@ -149,6 +160,8 @@ class EpisodeCollector(BaseCollector):
             if window is not None:
                 windows.append(window)
                 action, log_prob = self._sample(window)
+            elif drawer is not None:  # its noise now, the log-density once at the end
+                action, log_prob = drawer.draw(obs)
             else:
                 action, log_prob = self._sample(obs)
             next_obs, reward, terminated, truncated = env.advance(action)
@@ -185,7 +198,9 @@ class EpisodeCollector(BaseCollector):
             "next": after,
             "collector": {"mask": mask},
         }
-        if cols[2][0] is not None:
+        if drawer is not None:
+            out["action_log_prob"] = drawer.noise_log_prob(torch.stack(cols[2], 1))
+        elif cols[2][0] is not None:
             out["action_log_prob"] = torch.stack(cols[2], 1)
         if windows:
             out["observation_history"] = torch.stack(windows, 1)

@@ -183,7 +183,10 @@ class NavigationEnv(BatchedTaskEnv):
 
     def _transition(self, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         goal, centres = split_task(self.task, self.variant)
-        self._position, reward, terminated, _ = navigation_step(
+        position, reward, terminated, _ = navigation_step(
             self._position, action, goal, centres, self._block_penalty
         )
+        # in place: assigning an attribute of an EnvBase goes through its __setattr__ (several
+        # microseconds, a few percent of a step)
+        self._position.copy_(position)
         return reward, terminated

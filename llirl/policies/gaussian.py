@@ -68,10 +68,24 @@ def sample_diagonal_normal(
     The log-density comes from the noise directly, which is exact and saves evaluating the
     density of the drawn action.
     """
+    action, noise = draw_diagonal_normal(loc, log_std, generator)
+    return action, noise_log_prob(noise, log_std)
+
+
+def draw_diagonal_normal(
+    loc: torch.Tensor, log_std: torch.Tensor, generator: torch.Generator | None
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(loc + std * eps, eps)``: the draw of :func:`sample_diagonal_normal` without its
+    log-density, which :func:`noise_log_prob` gives for many steps at once."""
     noise = torch.randn(loc.shape, generator=generator, device=loc.device, dtype=loc.dtype)
-    action = loc + noise * log_std.exp()
-    log_prob = (-0.5 * noise.pow(2) - log_std - _LOG_SQRT_2PI).sum(-1)
-    return action, log_prob
+    return loc + noise * log_std.exp(), noise
+
+
+def noise_log_prob(noise: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
+    """The log-density of the actions drawn with standard noise ``noise [..., A]``, summed over
+    the last dimension; the same numbers for one step or a whole rollout's noise stacked (the
+    terms are element-wise, the sum over each row's own ``A`` entries)."""
+    return (-0.5 * noise.pow(2) - log_std - _LOG_SQRT_2PI).sum(-1)
 
 
 class GaussianMLPActor(TensorDictModuleBase):
@@ -135,6 +149,16 @@ class GaussianMLPActor(TensorDictModuleBase):
     def sample(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Draws actions for a batch of observations; returns ``(action, log_prob)``."""
         return sample_diagonal_normal(self.mean_net(observation), self.log_std, self.generator)
+
+    def draw(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(action, noise)``: :meth:`sample`'s draw, its log-density left to
+        :meth:`noise_log_prob`, which a collector calls once on a whole rollout's noise (five
+        small operations a step fewer on the hot path, the same numbers)."""
+        return draw_diagonal_normal(self.mean_net(observation), self.log_std, self.generator)
+
+    def noise_log_prob(self, noise: torch.Tensor) -> torch.Tensor:
+        """The log-density of the actions :meth:`draw` made with ``noise [..., A]``."""
+        return noise_log_prob(noise, self.log_std)
 
     def log_prob(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """Log-probability of ``action`` given ``observation``, differentiable in the parameters."""

@@ -6,6 +6,7 @@ docs/results.md: per window of periods, seconds and bytes written a period, clus
 resident memory.
 """
 
+import itertools
 import sys
 from pathlib import Path
 
@@ -22,7 +23,7 @@ nc = np.loadtxt(run / "logs/scalars/lifelong/num_clusters.csv", delimiter=",", s
 
 
 def per_period(values: np.ndarray, lo: float, hi: float) -> float:
-    """The mean increase of ``values`` (sampled with ``done``) a period between ``lo`` and ``hi``."""
+    """The mean increase a period of ``values`` (sampled with ``done``) from ``lo`` to ``hi``."""
     a, b = np.interp([lo, hi], done, values)
     return (b - a) / (hi - lo)
 
@@ -33,12 +34,12 @@ fig = new_figure(width=10, height=2.9)
 axes = fig.subplots(1, 4)
 centre = (edges[1:] + edges[:-1]) / 2
 # wall time between the samples (the evaluation and the checkpoint included)
-seconds = [per_period(t, a, b) for a, b in zip(edges[:-1], edges[1:], strict=True)]
+seconds = [per_period(t, a, b) for a, b in itertools.pairwise(edges)]
 axes[0].plot(centre, seconds, marker=".")
 axes[0].set_ylabel("seconds a period")
 axes[1].plot(nc[:, 0] + 1, nc[:, 1])
 axes[1].set_ylabel("clusters L")
-written = [per_period(wrote, a, b) / 1e6 for a, b in zip(edges[:-1], edges[1:], strict=True)]
+written = [per_period(wrote, a, b) / 1e6 for a, b in itertools.pairwise(edges)]
 axes[2].plot(centre, written, marker=".", label="written a period")
 axes[2].plot(done, (ck + packs) / 1e8, linestyle="", marker=".", markersize=2,
              label="on disk / 100")  # fmt: skip
@@ -58,7 +59,9 @@ fig.suptitle(
 save_figure(fig, out, ["png"])
 print("cut:", text_outside(fig))
 clusters_at = dict(zip(nc[:, 0] + 1, nc[:, 1], strict=True))
-print("| periods | seconds a period | MB written a period | clusters L | checkpoint + packs | RSS |")
+print(
+    "| periods | seconds a period | MB written a period | clusters L | checkpoint + packs | RSS |"
+)
 for lo, hi in [(25, 50), (100, 125), (475, 500), (900, 1000)]:
     disk = np.interp(hi, done, ck + packs) / 1e6
     print(f"| {lo}-{hi} | {per_period(t, lo, hi):.2f} | {per_period(wrote, lo, hi) / 1e6:.2f} | "
