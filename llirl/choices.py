@@ -67,6 +67,7 @@ RANGES: dict[str, Range] = {
     "sigma": Range(lambda v: v > 0 and math.isfinite(v), "finite and > 0"),
     "min_sigma": Range(lambda v: v > 0 and math.isfinite(v), "finite and > 0"),
     "resolution": Range(lambda v: v >= 0 and math.isfinite(v), "finite and >= 0"),
+    "resolution_clusters": Range(lambda v: v >= 0, ">= 0 (0: a fixed resolution)", integer=True),
     "start_margin": Range(lambda v: v >= 0 and math.isfinite(v), "finite and >= 0"),
     "candidates": Range(lambda v: v >= 0, ">= 0 (0: every cluster)", integer=True),
     "num_features": Range(lambda v: v >= 0, ">= 0", integer=True),

@@ -346,9 +346,15 @@ def _check_moved(key: str, value: str) -> None:
         )
 
 
+#: Settings added after runs were first saved, each with the value that does what a run saved
+#: without it did: a saved configuration that lacks one resumes under that value.
+ADDED_KEYS: dict[str, Any] = {"method.mixture.resolution_clusters": 0}
+
+
 def differing_keys(saved: DictConfig, current: DictConfig) -> dict[str, tuple[Any, Any]]:
     """Dotted keys whose values differ between two configurations, each with its saved and its
-    current value (a key one of them lacks: ``None``; resume-free keys left out)."""
+    current value (a key one of them lacks: ``None``; resume-free keys left out, and a key of
+    :data:`ADDED_KEYS` the saved one lacks where the current one has its neutral value)."""
 
     def flat(cfg: DictConfig) -> dict[str, Any]:
         out: dict[str, Any] = {}
@@ -364,6 +370,9 @@ def differing_keys(saved: DictConfig, current: DictConfig) -> dict[str, tuple[An
         return out
 
     a, b = flat(saved), flat(current)
+    for key, neutral in ADDED_KEYS.items():
+        if key not in a and key in b and b[key] == neutral:
+            a[key] = neutral
     keys = sorted(set(a) | set(b))
     free = [k for k in keys if k in RESUME_FREE_KEYS or k.split(".")[0] in RESUME_FREE_KEYS]
     return {k: (a.get(k), b.get(k)) for k in keys if k not in free and a.get(k) != b.get(k)}

@@ -160,6 +160,7 @@ class ConjugateMixtureSchema:
     min_sigma: float = MISSING
     noise_dof: Optional[float] = MISSING  # noqa: UP045
     resolution: float = MISSING
+    resolution_clusters: int = MISSING
     candidates: int = MISSING
 
 

@@ -383,6 +383,30 @@ def test_a_revisit_within_the_resolution_is_kept_and_a_change_beyond_it_opens_wh
 def test_resolution_is_checked():
     with pytest.raises(ValueError, match="resolution"):
         EnvModelMixture(2, 1, resolution=-0.1)
+    with pytest.raises(ValueError, match="resolution_clusters must be >= 0"):
+        EnvModelMixture(2, 1, resolution_clusters=-1)
+
+
+def test_the_resolution_grows_with_the_library_past_resolution_clusters():
+    """``r * max(1, L / L0)``: offsets 0, 0.5 and 1 open three clusters at ``r = 0.2`` either
+    way; at three clusters the grown resolution is 0.3, so that an offset 0.25 from the last
+    joins it (coarsened at 0.3, by hand) where the fixed resolution opens a fourth."""
+    from llirl.mixture.conjugate import RESOLUTION_SAMPLES
+
+    fixed = _linear_mixture(resolution=0.2, prior_precision=1e-9)
+    grown = _linear_mixture(resolution=0.2, prior_precision=1e-9, resolution_clusters=2)
+    assert grown.effective_resolution == 0.2
+    for mix in (fixed, grown):
+        for i, offset in enumerate((0.0, 0.5, 1.0)):
+            mix.infer(*_offset_batch(offset, 200, i))
+        assert mix.num_clusters == 3
+    assert fixed.effective_resolution == 0.2
+    assert grown.effective_resolution == pytest.approx(0.3)
+    x, y = _offset_batch(1.25, 200, 3)
+    d = float(grown.log_likelihood(x, y)[2])
+    assert d == pytest.approx(-0.5 * RESOLUTION_SAMPLES * (0.25 / 0.3) ** 2, rel=0.05)
+    assert grown.infer(x, y).cluster == 2 and grown.num_clusters == 3
+    assert fixed.infer(x, y).expanded and fixed.num_clusters == 4
 
 
 def _distinct_periods(num: int, seed: int = 0):

@@ -94,6 +94,31 @@ def test_a_period_that_changes_one_cluster_writes_that_cluster(tmp_path):
     )
 
 
+def test_a_save_hashes_only_the_bytes_that_changed_and_names_chunks_as_hashing_would(tmp_path):
+    """The digest memo: the second save of a state hashes only the Gram row and the policy a
+    period changed (in place, or replaced by a new tensor of other bytes); every chunk's name
+    is still its SHA-256 digest, as a writer without a memo gives."""
+    (tmp_path / "memo").mkdir()
+    (tmp_path / "plain").mkdir()
+    state, writer = library_state(), PackWriter(tmp_path / "memo")
+    save_checkpoint(tmp_path / "memo", state, packs=writer)
+    total = writer.memo.hashed
+    state["gram"][5] += 1.0  # in place
+    state["policies"][7]["w"] = state["policies"][7]["w"] + 1.0  # replaced
+    state["policies"].append({"w": torch.ones(64, 64), "b": torch.ones(64)})  # a new cluster
+    before = writer.memo.hashed
+    save_checkpoint(tmp_path / "memo", state, packs=writer)
+    assert writer.memo.hashed - before == F * F * 8 + 2 * 64 * 64 * 4 + 64 * 4
+    assert writer.memo.recognised == total - F * F * 8 - 64 * 64 * 4
+    hashed = writer.memo.hashed
+    memo_table = writer.split(state)[1]  # nothing changed: nothing hashed
+    assert writer.memo.hashed == hashed
+    plain_table = PackWriter(tmp_path / "plain").split(state)[1]  # a first save hashes all
+    assert torch.equal(memo_table["digests"], plain_table["digests"])
+    back = read_checkpoint(tmp_path / "memo" / "checkpoint.pt")
+    assert same(back["gram"], state["gram"]) and same(back["policies"], state["policies"])
+
+
 def test_a_long_run_writes_what_changes_and_keeps_the_disk_bounded(tmp_path, monkeypatch):
     """Packs close at SEGMENT_BYTES; the hot chunks move on, a closed pack mostly out of use is
     cleaned, and no save rewrites the library."""

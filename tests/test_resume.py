@@ -226,6 +226,21 @@ def test_resume_with_another_config_is_refused(tmp_path):
     assert "learner.optimizer.lr" in done.stderr
 
 
+def test_a_saved_config_without_a_setting_added_since_resumes_at_its_neutral_value():
+    """A run saved before ``method.mixture.resolution_clusters`` existed did what ``0`` does: its
+    config resumes under 0, and is refused under any other value, naming the key."""
+    from omegaconf import OmegaConf
+
+    from llirl.config import differing_keys
+
+    current = compose_config(*RUN, "method=llirl")
+    saved = OmegaConf.create(OmegaConf.to_container(current))
+    del saved.method.mixture["resolution_clusters"]
+    assert differing_keys(saved, current) == {}
+    current.method.mixture.resolution_clusters = 4
+    assert differing_keys(saved, current) == {"method.mixture.resolution_clusters": (None, 4)}
+
+
 def test_nan_loss_stops_with_the_quantity_period_and_iteration(tmp_path):
     cfg = compose_config(*RUN, "method=ca", "logger=none")
     run = build_run(cfg, tmp_path)

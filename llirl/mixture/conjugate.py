@@ -152,6 +152,18 @@ class EnvModelMixture(MixtureBase):
             such cluster, whatever the exact evidence says, which any difference at all makes
             decisive once the model predicts well; beyond it the exact evidence judges.
             ``0``: the exact evidence alone (the paper's rule). Defaults to ``0.15``.
+        resolution_clusters: ``L0``: with more clusters than this, the resolution grows with
+            the library, ``r * L / L0`` at ``L`` clusters (:attr:`effective_resolution`): a
+            library that already covers the tasks with many clusters opens another only for a
+            task far from all of them. Nothing tells an i.i.d. sequence from a recurring one in
+            its first periods, so a fixed resolution fine enough for jittered revisits of a few
+            sites (0.15) gives a cluster to most i.i.d. tasks (Type I, 50 goals: 38), and one
+            coarse enough for few i.i.d. clusters (0.45: 11) merges sites 0.2 apart, a third of
+            the random three-site sequences; a resolution that grows only once the library is
+            larger than the sites a sequence revisits serves both (the mixture alone, Type I:
+            ``L0 = 4`` gives 12.8 clusters for 50 goals and 0.92 adjusted Rand index on 3-4
+            jittered sites, against 0.91, and 0.89 on 6-10 sites, against 0.91). ``0``: a fixed
+            resolution. Defaults to ``0``.
         candidates: with more clusters than this, the exact evidence (a Cholesky factor of
             an ``F x F`` matrix per cluster, most of an inference's cost) is computed for the
             ``candidates`` clusters nearest the period (:meth:`distance`, a product per
@@ -192,6 +204,7 @@ class EnvModelMixture(MixtureBase):
         min_sigma: float = 0.05,
         noise_dof: float | None = 4.0,
         resolution: float = 0.15,
+        resolution_clusters: int = 0,
         candidates: int = 64,
         normalise: bool = True,
         generator: torch.Generator | None = None,
@@ -203,8 +216,10 @@ class EnvModelMixture(MixtureBase):
         check_settings(lengthscale=lengthscale, prior_precision=prior_precision,
                        min_sigma=min_sigma, noise_dof=noise_dof,
                        num_features=num_features, resolution=resolution,
+                       resolution_clusters=resolution_clusters,
                        candidates=candidates)  # fmt: skip
         self.resolution = float(resolution)
+        self.resolution_clusters = int(resolution_clusters)
         self.candidates = int(candidates)
         self.choose_lengthscale = lengthscale is None
         self.choose_precision = prior_precision is None
@@ -237,6 +252,13 @@ class EnvModelMixture(MixtureBase):
     @property
     def num_clusters(self) -> int:
         return int(self.count.numel())
+
+    @property
+    def effective_resolution(self) -> float:
+        """The resolution the next period is judged at: ``resolution``, times ``L / L0`` once the
+        library holds more than ``L0 = resolution_clusters`` clusters (when that is set)."""
+        grown = self.num_clusters / self.resolution_clusters if self.resolution_clusters else 1.0
+        return self.resolution * max(1.0, grown)
 
     # ------------------------------------------------------------------------------ evidence
     def _design(self, x: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -534,7 +556,8 @@ class EnvModelMixture(MixtureBase):
         n, gram, cross, square = stats
         new, own_mean, own_variance = self._posterior(n, gram, cross, square)
         distance = self.distance(gram, own_mean)
-        scaled = distance / self.resolution if self.resolution > 0 else None
+        resolution = self.effective_resolution
+        scaled = distance / resolution if resolution > 0 else None
         if scaled is not None and bool((scaled <= 1.0).any()):
             # the coarsened evidence decides: the exact one (a Cholesky factor per candidate) and
             # its effective-sample correction are not needed

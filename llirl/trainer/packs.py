@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
 from llirl import rundir
@@ -136,22 +137,81 @@ class Chunks:
         }
 
 
-def split_state(state: Any, place: Callable[[bytes, memoryview], int]) -> Any:
+def sha256(path: str, piece: int, data: memoryview) -> bytes:
+    """The chunk name of ``data``: its SHA-256 digest (``path`` and ``piece`` unused)."""
+    return hashlib.sha256(data).digest()
+
+
+#: ``digest(path, piece, data)``: the SHA-256 digest of ``data``, the ``piece``-th chunk of the
+#: tensor at ``path`` in the state (which a memo may use to skip hashing bytes it has seen).
+Digest = Callable[[str, int, memoryview], bytes]
+
+
+def split_state(
+    state: Any, place: Callable[[bytes, memoryview], int], digest: Digest = sha256, path: str = ""
+) -> Any:
     """``state`` with every tensor of at least :data:`MIN_CHUNK_BYTES` replaced by a reference
     ``{REF_KEY: [chunk indices], "dtype": ..., "shape": [...]}``; ``place(digest, data)`` stores
     a chunk and returns its index."""
     if isinstance(state, torch.Tensor):
         if state.numel() * state.element_size() < MIN_CHUNK_BYTES:
             return state
-        indices = [place(hashlib.sha256(data).digest(), data) for data in _pieces(state)]
+        indices = [place(digest(path, i, data), data) for i, data in enumerate(_pieces(state))]
         return {REF_KEY: indices, "dtype": str(state.dtype), "shape": list(state.shape)}
     if isinstance(state, dict):
         if REF_KEY in state:
             raise ValueError(f"a checkpoint's state may not have a key {REF_KEY!r}")
-        return type(state)((k, split_state(v, place)) for k, v in state.items())
+        return type(state)(
+            (k, split_state(v, place, digest, f"{path}/{k}")) for k, v in state.items()
+        )
     if isinstance(state, list | tuple):
-        return type(state)(split_state(v, place) for v in state)
+        return type(state)(
+            split_state(v, place, digest, f"{path}/{i}") for i, v in enumerate(state)
+        )
     return state
+
+
+def _same_bytes(known: bytes, data: memoryview) -> bool:
+    """Whether ``data`` holds exactly ``known``'s bytes (compared as 8-byte words where they
+    divide: a memoryview's own comparison goes byte by byte, slower than hashing)."""
+    if len(known) != len(data):
+        return False
+    word = np.uint64 if len(known) % 8 == 0 else np.uint8
+    return bool((np.frombuffer(known, word) == np.frombuffer(data, word)).all())
+
+
+class DigestMemo:
+    """The digests of the last save's chunks, by where they lie in the state, with a copy of
+    their bytes: a chunk whose bytes equal the copy's has its digest without hashing.
+
+    A period changes a few clusters of the library, but every save used to hash all of it (at
+    178 clusters, 146 MB: about 0.15 s a period, more than anything else that grows with the
+    library). Comparing bytes is several times faster than SHA-256 and exact, so the digest is
+    the one hashing would give: the memo changes nothing a checkpoint holds. Its cost is one
+    copy of the state's chunks in memory.
+    """
+
+    def __init__(self) -> None:
+        self._last: dict[tuple[str, int], tuple[bytes, bytes]] = {}
+        self._now: dict[tuple[str, int], tuple[bytes, bytes]] = {}
+        #: bytes hashed and bytes recognised, over this writer's saves
+        self.hashed = self.recognised = 0
+
+    def __call__(self, path: str, piece: int, data: memoryview) -> bytes:
+        key = (path, piece)
+        known = self._last.get(key)
+        if known is not None and _same_bytes(known[0], data):
+            self._now[key] = known
+            self.recognised += len(data)
+            return known[1]
+        digest = hashlib.sha256(data).digest()
+        self._now[key] = (bytes(data), digest)
+        self.hashed += len(data)
+        return digest
+
+    def end_save(self) -> None:
+        """Keeps what this save saw (a path no longer in the state is forgotten)."""
+        self._last, self._now = self._now, {}
 
 
 def join_state(state: Any, chunk: Callable[[int], bytes]) -> Any:
@@ -183,6 +243,7 @@ class PackWriter:
         self.where: dict[bytes, tuple[str, int, int]] = {}
         #: the packs of each checkpoint this writer saved, newest first (the newest few)
         self.saved: list[list[str]] = []
+        self.memo = DigestMemo()
 
     def split(self, state: Any) -> tuple[Any, dict[str, Any]]:
         """``(state with references, the chunk table)``, the chunks it needs on disk (flushed).
@@ -201,7 +262,8 @@ class PackWriter:
                 data_of[digest] = data
             return index[digest]
 
-        tree = split_state(state, place)
+        tree = split_state(state, place, self.memo)
+        self.memo.end_save()
         if self.newest is None or self.sizes[self.newest.name] >= SEGMENT_BYTES:
             self._begin()
         assert self.newest is not None
