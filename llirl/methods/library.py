@@ -200,9 +200,13 @@ class PolicyLibrary:
             self.optimizer_states[self.active] = self.share(actor, optimizer)
 
     def state_dict(self) -> dict[str, Any]:
+        # the stored tensors themselves, as a module's state_dict gives its own: the library
+        # replaces a cluster's entries (store, add) and never writes into them, so a checkpoint
+        # of a library of L clusters copies nothing (it cloned every policy and deep-copied
+        # every optimiser share each period: time and memory growing with L)
         return {
-            "policies": [_clone(p) for p in self.policies],
-            "optimizer_states": copy.deepcopy(self.optimizer_states),
+            "policies": [dict(p) for p in self.policies],
+            "optimizer_states": [None if s is None else list(s) for s in self.optimizer_states],
             "active": self.active,
         }
 
