@@ -18,7 +18,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from llirl.choices import CHOICES, EXPLORE_MODES, RANGES, SCHEDULE_KINDS, SCHEDULE_ORDERS
 from llirl.errors import ConfigError
-from llirl.rundir import RESUME_FREE_KEYS
+from llirl.rundir import ADDED_SETTINGS, RESUME_FREE_KEYS
 from llirl.schema import MIXTURE_SCHEMAS
 
 #: The paper's number of periods, used when neither ``schedule.num_periods`` nor a tasks file
@@ -346,15 +346,10 @@ def _check_moved(key: str, value: str) -> None:
         )
 
 
-#: Settings added after runs were first saved, each with the value that does what a run saved
-#: without it did: a saved configuration that lacks one resumes under that value.
-ADDED_KEYS: dict[str, Any] = {"method.mixture.resolution_clusters": 0}
-
-
 def differing_keys(saved: DictConfig, current: DictConfig) -> dict[str, tuple[Any, Any]]:
     """Dotted keys whose values differ between two configurations, each with its saved and its
     current value (a key one of them lacks: ``None``; resume-free keys left out, and a key of
-    :data:`ADDED_KEYS` the saved one lacks where the current one has its neutral value)."""
+    :data:`~llirl.rundir.ADDED_SETTINGS` the saved one lacks counts as its neutral value)."""
 
     def flat(cfg: DictConfig) -> dict[str, Any]:
         out: dict[str, Any] = {}
@@ -370,9 +365,10 @@ def differing_keys(saved: DictConfig, current: DictConfig) -> dict[str, tuple[An
         return out
 
     a, b = flat(saved), flat(current)
-    for key, neutral in ADDED_KEYS.items():
-        if key not in a and key in b and b[key] == neutral:
-            a[key] = neutral
+    for key, neutral in ADDED_SETTINGS.items():
+        parent = key.rpartition(".")[0]
+        if key not in a and key in b and any(k.startswith(parent + ".") for k in a):
+            a[key] = neutral  # the run predates the key (and has its parent's settings)
     keys = sorted(set(a) | set(b))
     free = [k for k in keys if k in RESUME_FREE_KEYS or k.split(".")[0] in RESUME_FREE_KEYS]
     return {k: (a.get(k), b.get(k)) for k in keys if k not in free and a.get(k) != b.get(k)}

@@ -70,6 +70,18 @@ RESUME_FREE_KEYS: tuple[str, ...] = (
     "resume", "overwrite", "progress", "checkpoint", "method.pretrain_checkpoint_s", "bench",
 )  # fmt: skip
 
+#: Settings added after runs were first saved, each with the value that does what a run saved
+#: without it did. A saved ``config.yaml`` that lacks one resumes under that value (and is
+#: refused, naming it, under another); the report counts such a run as having it (or, where the
+#: run stayed within what the new default changes, the default: ``BACKFILLED_SETTINGS`` of
+#: :mod:`llirl.report.groups`).
+ADDED_SETTINGS: dict[str, Any] = {
+    "method.start_margin": 1.0,
+    "method.mixture.candidates": 0,
+    "eval.tasks": None,
+    "method.mixture.resolution_clusters": 0,
+}
+
 #: ``summary.json``'s ``status``: only ``"complete"`` means every period is finished.
 Status = Literal["running", "complete", "incomplete", "interrupted", "failed"]
 STATUSES: tuple[str, ...] = ("running", "complete", "incomplete", "interrupted", "failed")

@@ -38,6 +38,12 @@ _LEAVES = (str, bytes, int, float, complex, bool, type(None), torch.Tensor, torc
 _CONTAINERS = (dict, OrderedDict, list, tuple)
 
 
+#: Leaf types met by the thousand in a run's state (a record's numbers, a tensor): passed over
+#: without a call or an entry's name, which a checkpoint of a long run would otherwise pay for
+#: each of its tens of thousands of entries every period.
+_COMMON_LEAVES = frozenset({str, int, float, bool, type(None), torch.Tensor})
+
+
 def check_plain(value: Any, where: str = "state") -> None:
     """Refuses (``TypeError``, naming the entry) a value that ``weights_only`` could not read:
     a file written with it would be refused when the run comes back to it."""
@@ -53,10 +59,12 @@ def check_plain(value: Any, where: str = "state") -> None:
         for key, item in value.items():
             if not isinstance(key, str | int):
                 raise TypeError(f"{where} has a key of type {type(key).__name__}")
-            check_plain(item, f"{where}.{key}")
+            if type(item) not in _COMMON_LEAVES:
+                check_plain(item, f"{where}.{key}")
     else:
         for i, item in enumerate(value):
-            check_plain(item, f"{where}[{i}]")
+            if type(item) not in _COMMON_LEAVES:
+                check_plain(item, f"{where}[{i}]")
 
 
 def seal(payload: bytes) -> bytes:

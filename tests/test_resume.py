@@ -233,12 +233,12 @@ def test_a_saved_config_without_a_setting_added_since_resumes_at_its_neutral_val
 
     from llirl.config import differing_keys
 
-    current = compose_config(*RUN, "method=llirl")
+    current = compose_config(*RUN, "method=llirl", "method.mixture.resolution_clusters=0")
     saved = OmegaConf.create(OmegaConf.to_container(current))
     del saved.method.mixture["resolution_clusters"]
     assert differing_keys(saved, current) == {}
     current.method.mixture.resolution_clusters = 4
-    assert differing_keys(saved, current) == {"method.mixture.resolution_clusters": (None, 4)}
+    assert differing_keys(saved, current) == {"method.mixture.resolution_clusters": (0, 4)}
 
 
 def test_nan_loss_stops_with_the_quantity_period_and_iteration(tmp_path):

@@ -25,6 +25,9 @@ train:
   iterations: 100             # policy iterations per period
   episodes: 16                # m
 progress: false               # sweeps run unattended: summary.json and the logger tell the story
+method:
+  mixture:
+    resolution_clusters: 0    # a fixed resolution: the study turns one knob (the kept runs' rule)
 
 hydra:
   sweeper:

@@ -315,7 +315,8 @@ class LLIRL(LifelongMethod):
 
     def state_dict(self) -> dict[str, Any]:
         return {
-            "mixture": self.mixture.state_dict(),
+            # the live tensors (the checkpoint only reads them): no copy of the Gram matrices
+            "mixture": self.mixture.state_dict(keep_vars=True),
             "library": self.library.state_dict(),
             "records": list(self._stored_records),
         }

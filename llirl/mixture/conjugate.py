@@ -163,7 +163,7 @@ class EnvModelMixture(MixtureBase):
             larger than the sites a sequence revisits serves both (the mixture alone, Type I:
             ``L0 = 4`` gives 12.8 clusters for 50 goals and 0.92 adjusted Rand index on 3-4
             jittered sites, against 0.91, and 0.89 on 6-10 sites, against 0.91). ``0``: a fixed
-            resolution. Defaults to ``0``.
+            resolution (the previous default). Defaults to ``4``.
         candidates: with more clusters than this, the exact evidence (a Cholesky factor of
             an ``F x F`` matrix per cluster, most of an inference's cost) is computed for the
             ``candidates`` clusters nearest the period (:meth:`distance`, a product per
@@ -204,7 +204,7 @@ class EnvModelMixture(MixtureBase):
         min_sigma: float = 0.05,
         noise_dof: float | None = 4.0,
         resolution: float = 0.15,
-        resolution_clusters: int = 0,
+        resolution_clusters: int = 4,
         candidates: int = 64,
         normalise: bool = True,
         generator: torch.Generator | None = None,
@@ -730,8 +730,10 @@ class EnvModelMixture(MixtureBase):
 
     def _save_to_state_dict(self, destination: Any, prefix: str, keep_vars: bool) -> None:
         super()._save_to_state_dict(destination, prefix, keep_vars)
-        # a view of gram_store: saved as its own tensor, not with the store's spare room
-        destination[prefix + "gram"] = destination[prefix + "gram"].clone()
+        if not keep_vars:  # a view of gram_store: saved as its own tensor, without spare room
+            destination[prefix + "gram"] = destination[prefix + "gram"].clone()
+        # keep_vars: the live tensors, the Gram matrices a view of the store (a run's
+        # checkpoint reads the view's bytes only; the copy cost ~0.1 s a save at 178 clusters)
 
     def _m_step(self, stats: tuple[torch.Tensor, ...], posterior: torch.Tensor) -> None:
         """The period's statistics, weighted by the posterior, join every cluster's (clusters

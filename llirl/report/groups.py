@@ -23,7 +23,7 @@ from typing import Any
 from llirl.report.paper import env_sort_key, method_sort_key
 from llirl.report.protocol import PROTOCOL_SETTINGS, Protocol, pooled_protocol, run_protocol
 from llirl.report.runs import Run
-from llirl.rundir import RESUME_FREE_KEYS
+from llirl.rundir import ADDED_SETTINGS, RESUME_FREE_KEYS
 
 log = logging.getLogger(__name__)
 
@@ -106,9 +106,17 @@ def _at_most(limit: int, count: int | None, beyond: Any) -> Any:
 #: ``eval.tasks: 50`` does), else the value of the earlier behaviour. A run without the key then
 #: pools with this release's runs of the same settings instead of making a row of its own.
 BACKFILLED_SETTINGS: dict[str, Callable[[Run], Any]] = {
-    "method.start_margin": lambda run: 1.0,
-    "method.mixture.candidates": lambda run: _at_most(64, run.summary.get("num_clusters"), 0),
-    "eval.tasks": lambda run: _at_most(50, run.summary.get("num_periods"), None),
+    "method.start_margin": lambda run: ADDED_SETTINGS["method.start_margin"],
+    "method.mixture.candidates": lambda run: _at_most(
+        64, run.summary.get("num_clusters"), ADDED_SETTINGS["method.mixture.candidates"]
+    ),
+    "eval.tasks": lambda run: _at_most(
+        50, run.summary.get("num_periods"), ADDED_SETTINGS["eval.tasks"]
+    ),
+    # the resolution grows only past 4 clusters: a run that never had more computed alike
+    "method.mixture.resolution_clusters": lambda run: _at_most(
+        4, run.summary.get("num_clusters"), ADDED_SETTINGS["method.mixture.resolution_clusters"]
+    ),
 }
 
 

@@ -18,7 +18,7 @@ noise_dof: null               # Student-t noise with these degrees of freedom (s
 resolution: 0.15              # environments whose models differ by less than this fraction of the targets'
                               # spread (RMS over the explored inputs, the output that differs most) are one;
                               # above it the exact evidence judges; 0: the exact evidence alone (the paper's)
-resolution_clusters: 0        # past this many clusters the resolution grows with the library (r * L / this):
+resolution_clusters: 4        # past this many clusters the resolution grows with the library (r * L / this):
                               # fewer clusters on i.i.d. tasks, few-site revisits unchanged; 0: fixed
 candidates: 64                # past this many clusters only the nearest this many get the exact evidence
                               # (its cost per cluster is most of an inference's); 0: every cluster
