@@ -294,6 +294,25 @@ def ppo_iteration(cfg: DictConfig, robot: str, n: int) -> tuple[float, float]:
 SETTINGS = BenchSettings()
 
 
+def inference_line(cfg: DictConfig, periods: int, t_ours: float) -> str:
+    """The bench's line on LLIRL's period-start inference over ``periods`` periods, in CA policy
+    iterations of ``t_ours`` seconds."""
+    times, starts = llirl_inference(cfg, periods)
+    med, worst = statistics.median(times), max(times)
+    at = times.index(worst) + 1
+    # the first period also chooses the models' lengthscale and prior precision, once a run
+    later = max(times[1:]) if len(times) > 1 else worst
+    compared = [t for t in starts if t > 0]
+    return (
+        f"LLIRL period-start inference over {periods} periods: median {1e3 * med:.0f} ms "
+        f"({med / t_ours:.1f} CA policy iterations), max {1e3 * worst:.0f} ms "
+        f"({worst / t_ours:.1f}, period {at}; after the first period {later / t_ours:.1f}); "
+        f"its start comparison ran in {len(compared)} periods: "
+        f"median {statistics.median(compared or [0.0]) / t_ours:.1f}, max "
+        f"{max(compared or [0.0]) / t_ours:.1f} CA policy iterations"
+    )
+
+
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def run_bench(cfg: DictConfig) -> float:
     """Prints every timing; returns the policy-iteration ratio."""
@@ -316,16 +335,7 @@ def run_bench(cfg: DictConfig) -> float:
     )
     periods = int(bench.inference_periods)
     if periods:
-        times, starts = llirl_inference(cfg, periods)
-        med, worst = statistics.median(times), max(times)
-        compared = [t for t in starts if t > 0]
-        print(
-            f"LLIRL period-start inference over {periods} periods: median {1e3 * med:.0f} ms "
-            f"({med / t_ours:.1f} CA policy iterations), max {1e3 * worst:.0f} ms "
-            f"({worst / t_ours:.1f}); its start comparison ran in {len(compared)} periods: "
-            f"median {statistics.median(compared or [0.0]) / t_ours:.1f}, max "
-            f"{max(compared or [0.0]) / t_ours:.1f} CA policy iterations"
-        )
+        print(inference_line(cfg, periods, t_ours))
     share, per_task, count = evaluation_share(cfg, t_ours, bench.eval_every, bench.eval_probe)
     if count:
         print(

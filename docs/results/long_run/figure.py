@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from omegaconf import OmegaConf
 
 from llirl.report.figures import new_figure, save_figure, text_outside
 
@@ -20,6 +21,7 @@ run, out = Path(sys.argv[2]), Path(sys.argv[3])
 busy = [tuple(map(float, b.split(":"))) for b in sys.argv[4:]]  # unix start:end of other work
 t, done, ck, rss, wrote, packs = samples.T
 nc = np.loadtxt(run / "logs/scalars/lifelong/num_clusters.csv", delimiter=",", skiprows=1)
+rule = OmegaConf.load(run / "config.yaml").method.mixture.resolution_clusters
 
 
 def per_period(values: np.ndarray, lo: float, hi: float) -> float:
@@ -52,8 +54,8 @@ for ax in axes:
     for a, b in busy:
         ax.axvspan(*np.interp([a, b], t, done), color="0.85", linewidth=0)
 fig.suptitle(
-    "LLIRL, 1,000 i.i.d. Type I goals, 1 iteration a period (long_run, seed 0; another run on the "
-    "other core throughout, a third in the grey span)",
+    "LLIRL, 1,000 i.i.d. Type I goals, 1 iteration a period (long_run, seed 0; "
+    f"method.mixture.resolution_clusters={rule})",
     fontsize=9,
 )
 save_figure(fig, out, ["png"])

@@ -20,6 +20,7 @@ method:
     min_sigma: 0.05
     noise_dof: null
     resolution: 0.15
+    resolution_clusters: 4
     candidates: 64
   zeta: 1.0e-09
   normalise: true
@@ -81,6 +82,6 @@ policy:
   init_std: 1.0
 checkpoint:
   keep: 2
-progress: false
+progress: true
 resume: false
 overwrite: false
