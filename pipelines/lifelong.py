@@ -314,6 +314,7 @@ COMMON_KEYS = (
     ("schedule.jitter", "recurring tasks: std of the noise added to each revisit (0)"),
     ("method.zeta", "LLIRL: the CRP concentration; more clusters as it grows (1e-9)"),
     ("method.mixture.resolution", "LLIRL: models this close are one environment (0.15)"),
+    ("method.mixture.resolution_clusters", "LLIRL: clusters past which the resolution grows (4)"),
     ("eval.every", "evaluate on every task seen so far after every n-th period (10; 0: off)"),
     ("hydra.run.dir", "the run directory (default: outputs/<date>/<time>)"),
     ("resume / overwrite", "true: continue the run in hydra.run.dir / start it over"),
@@ -337,7 +338,8 @@ def help_text(conf_dir: Path) -> str:
             options, 96, initial_indent=f"  {name:<16}", subsequent_indent=" " * 18
         )
     lines += ["", "Settings changed most (KEY=VALUE; the defaults in brackets):"]
-    lines += [f"  {key:<28}{text}" for key, text in COMMON_KEYS]
+    width = max(len(key) for key, _ in COMMON_KEYS) + 2
+    lines += [f"  {key:<{width}}{text}" for key, text in COMMON_KEYS]
     lines += [
         "",
         "Examples:",
