@@ -18,7 +18,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from llirl.choices import CHOICES, EXPLORE_MODES, RANGES, SCHEDULE_KINDS, SCHEDULE_ORDERS
 from llirl.errors import ConfigError
-from llirl.rundir import ADDED_SETTINGS, RESUME_FREE_KEYS
+from llirl.rundir import ADDED_SETTINGS, RESUME_FREE_KEYS, predates
 from llirl.schema import MIXTURE_SCHEMAS
 
 #: The paper's number of periods, used when neither ``schedule.num_periods`` nor a tasks file
@@ -366,9 +366,8 @@ def differing_keys(saved: DictConfig, current: DictConfig) -> dict[str, tuple[An
 
     a, b = flat(saved), flat(current)
     for key, neutral in ADDED_SETTINGS.items():
-        parent = key.rpartition(".")[0]
-        if key not in a and key in b and any(k.startswith(parent + ".") for k in a):
-            a[key] = neutral  # the run predates the key (and has its parent's settings)
+        if key in b and predates(a, key):
+            a[key] = neutral
     keys = sorted(set(a) | set(b))
     free = [k for k in keys if k in RESUME_FREE_KEYS or k.split(".")[0] in RESUME_FREE_KEYS]
     return {k: (a.get(k), b.get(k)) for k in keys if k not in free and a.get(k) != b.get(k)}

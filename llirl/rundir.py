@@ -82,6 +82,15 @@ ADDED_SETTINGS: dict[str, Any] = {
     "method.mixture.resolution_clusters": 0,
 }
 
+
+def predates(settings: dict[str, Any], key: str) -> bool:
+    """Whether a run's flattened ``settings`` (dotted keys) come from before ``key`` existed:
+    they lack it but hold its parent's other settings (a run of another method family, which
+    never had the parent, does not)."""
+    parent = key.rpartition(".")[0] + "."
+    return key not in settings and any(k.startswith(parent) for k in settings)
+
+
 #: ``summary.json``'s ``status``: only ``"complete"`` means every period is finished.
 Status = Literal["running", "complete", "incomplete", "interrupted", "failed"]
 STATUSES: tuple[str, ...] = ("running", "complete", "incomplete", "interrupted", "failed")

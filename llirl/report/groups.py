@@ -23,7 +23,7 @@ from typing import Any
 from llirl.report.paper import env_sort_key, method_sort_key
 from llirl.report.protocol import PROTOCOL_SETTINGS, Protocol, pooled_protocol, run_protocol
 from llirl.report.runs import Run
-from llirl.rundir import ADDED_SETTINGS, RESUME_FREE_KEYS
+from llirl.rundir import ADDED_SETTINGS, RESUME_FREE_KEYS, predates
 
 log = logging.getLogger(__name__)
 
@@ -125,9 +125,8 @@ def run_settings(run: Run) -> dict[str, Any]:
     flat: dict[str, Any] = {}
     _flatten(run.config or {}, "", flat)
     for key, value in BACKFILLED_SETTINGS.items():
-        parent = key.rpartition(".")[0]
-        if key not in flat and any(k.startswith(parent + ".") for k in flat):
-            flat[key] = value(run)  # the run predates the key (and has its parent's settings)
+        if predates(flat, key):
+            flat[key] = value(run)
     settings = {k: v for k, v in flat.items() if not _ignored(k)}
     for key, summary_key in SUMMARY_SETTINGS.items():
         if summary_key in run.summary:
