@@ -19,6 +19,7 @@ CandidateInit = Literal["copy_best", "random"]
 ModelOptimizer = Literal["adam", "sgd"]
 ExploreMode = Literal["uniform", "policy", "mixed", "frozen", "env"]
 StartMode = Literal["cluster", "compare"]
+DistanceRule = Literal["joint", "fits"]
 NewPolicyInit = Literal["from_best", "from_last", "random"]
 
 MIXTURES: tuple[str, ...] = ("conjugate", "mlp")
@@ -27,6 +28,7 @@ CANDIDATE_INITS: tuple[str, ...] = ("copy_best", "random")
 MODEL_OPTIMIZERS: tuple[str, ...] = ("adam", "sgd")
 EXPLORE_MODES: tuple[str, ...] = ("uniform", "policy", "mixed", "frozen", "env")
 START_MODES: tuple[str, ...] = ("cluster", "compare")
+DISTANCE_RULES: tuple[str, ...] = ("joint", "fits")
 NEW_POLICY_INITS: tuple[str, ...] = ("from_best", "from_last", "random")
 #: The task sequences of ``schedule.kind`` and the orders of ``schedule.order``.
 SCHEDULE_KINDS: tuple[str, ...] = ("iid", "recurring", "cyclic", "blocks", "drift")
@@ -108,6 +110,7 @@ CHOICES: dict[str, tuple[Any, ...]] = {
     "model_optimizer": MODEL_OPTIMIZERS,
     "new_policy_init": NEW_POLICY_INITS,
     "start": START_MODES,
+    "distance": DISTANCE_RULES,
     "model": (None, "g1", "g2", "g3", "gr"),
 }
 

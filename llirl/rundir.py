@@ -80,6 +80,7 @@ ADDED_SETTINGS: dict[str, Any] = {
     "method.mixture.candidates": 0,
     "eval.tasks": None,
     "method.mixture.resolution_clusters": 0,
+    "method.mixture.distance": "fits",
 }
 
 

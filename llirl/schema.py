@@ -161,6 +161,7 @@ class ConjugateMixtureSchema:
     noise_dof: Optional[float] = MISSING  # noqa: UP045
     resolution: float = MISSING
     resolution_clusters: int = MISSING
+    distance: str = MISSING
     candidates: int = MISSING
 
 

@@ -344,7 +344,72 @@ def test_distance_is_the_rms_difference_of_the_fits_over_the_explored_inputs():
     by_hand = [
         float((line(mix.fit_mean[0], x) - line(own_mean, x)).pow(2).mean().sqrt()) for x in (x1, x2)
     ]
-    assert float(mix.distance(stats[1], own_mean)[0]) == pytest.approx(min(by_hand), rel=1e-6)
+    assert float(mix.fit_distance(stats[1], own_mean)[0]) == pytest.approx(min(by_hand), rel=1e-6)
+
+
+def _joint_distance(mix: EnvModelMixture, x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+    """The mixture's joint distance of a batch from each cluster (unweighted statistics)."""
+    phi, yn = mix._design(x, y)
+    stats = mix._sums(phi, yn)
+    _, own_mean, _ = mix._posterior(*stats)
+    keep = mix._candidates(mix.fit_distance(stats[1], own_mean))
+    _, joint_mean = mix._joint(stats, keep)
+    return mix.joint_distance(stats, own_mean, joint_mean, keep)
+
+
+def test_joint_distance_is_the_common_fits_excess_error_by_hand():
+    """Linear features, raw units, a flat prior: the common fit is the least-squares line of
+    both batches, and the distance is ``sqrt((e_p + e_c) (1 / n_p + 1 / n_c))`` with ``e`` each
+    batch's summed squared difference between the common line and its own."""
+    mix = _linear_mixture(prior_precision=1e-9, resolution=0.1, zeta=0.0)
+    x1, y1 = _offset_batch(0.0, 50, 0)
+    mix.infer(x1, y1)
+    g = torch.Generator().manual_seed(1)
+    x2 = 0.5 + 0.5 * torch.rand(40, 1, generator=g)
+    y2 = 3 * x2 - 1.2 + 0.01 * torch.randn(40, 1, generator=g)
+
+    def line(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+        design = torch.cat([torch.ones_like(x), x], 1).double()
+        return torch.linalg.lstsq(design, y.double()).solution
+
+    common, own1, own2 = line(torch.cat([x1, x2]), torch.cat([y1, y2])), line(x1, y1), line(x2, y2)
+    at = lambda w, x: w[0, 0] + w[1, 0] * x.double()  # noqa: E731
+    e1 = (at(common, x1) - at(own1, x1)).pow(2).sum()
+    e2 = (at(common, x2) - at(own2, x2)).pow(2).sum()
+    by_hand = float(((e1 + e2) * (1 / 50 + 1 / 40)).sqrt())
+    assert float(_joint_distance(mix, x2, y2)[0]) == pytest.approx(by_hand, rel=1e-5)
+
+
+@pytest.mark.parametrize("sizes", [(30, 3000), (3000, 30), (400, 400)])
+def test_joint_distance_of_two_functions_a_constant_apart_is_the_constant(sizes):
+    """Whatever the two sample sizes, ``y = 2x - 1`` and ``y = 2x - 1 + 0.1`` lie 0.1 apart."""
+    mix = _linear_mixture(prior_precision=1e-9, resolution=0.1, zeta=0.0)
+    mix.infer(*_offset_batch(0.0, sizes[0], 0))
+    d = float(_joint_distance(mix, *_offset_batch(0.1, sizes[1], 1))[0])
+    assert d == pytest.approx(0.1, abs=0.003)
+
+
+def test_one_environment_explored_in_two_places_is_near_by_the_joint_distance():
+    """``y = sin(3x)`` explored on [-1, 0] then on [0, 1]: each fit extrapolates where the other
+    has data, so the fits lie far apart; one model fits both, so the joint distance is small,
+    and the revisit joins at a resolution that the fits' distance would have split."""
+    kwargs = {"num_features": 64, "lengthscale": 0.5, "prior_precision": 1e-2, "resolution": 0.15}
+    joint = EnvModelMixture(1, 1, **kwargs, generator=torch.Generator().manual_seed(0))
+    fits = EnvModelMixture(
+        1, 1, **kwargs, distance="fits", generator=torch.Generator().manual_seed(0)
+    )
+    g = torch.Generator().manual_seed(3)
+    x1, x2 = -torch.rand(400, 1, generator=g), torch.rand(400, 1, generator=g)
+    y1, y2 = torch.sin(3 * x1), torch.sin(3 * x2)
+    for mix in (joint, fits):
+        mix.infer(x1, y1)
+    phi, yn = fits._design(x2, y2)
+    stats = fits._sums(phi, yn)
+    _, own_mean, _ = fits._posterior(*stats)
+    assert float(fits.fit_distance(stats[1], own_mean)[0]) > 0.15
+    assert float(_joint_distance(joint, x2, y2)[0]) < 0.05
+    assert joint.infer(x2, y2).cluster == 0 and joint.num_clusters == 1
+    assert fits.infer(x2, y2).expanded and fits.num_clusters == 2
 
 
 def test_resolved_log_likelihood_is_the_coarsened_distance():
@@ -354,11 +419,8 @@ def test_resolved_log_likelihood_is_the_coarsened_distance():
     mix = _linear_mixture(prior_precision=1e-9, resolution=0.2, zeta=0.0)
     mix.infer(*_offset_batch(0.0, 200, 0))
     x, y = _offset_batch(0.1, 300, 1)
-    phi, yn = mix._design(x, y)
-    stats = mix._sums(phi, yn)
-    _, own_mean, _ = mix._posterior(*stats)
-    d = float(mix.distance(stats[1], own_mean)[0])
-    assert d == pytest.approx(0.1, abs=0.005)  # the offset, on both sets of inputs
+    d = float(_joint_distance(mix, x, y)[0])
+    assert d == pytest.approx(0.1, abs=0.005)  # the offset
     expected = -0.5 * RESOLUTION_SAMPLES * (d / 0.2) ** 2
     assert float(mix.log_likelihood(x, y)[0]) == pytest.approx(expected, rel=1e-9)
     assert mix.infer(x, y).log_likelihood[-1] == pytest.approx(-0.5 * RESOLUTION_SAMPLES)

@@ -494,3 +494,21 @@ def test_a_run_made_before_a_setting_existed_pools_with_its_default(tmp_path):
              num_clusters=2, assignments=[1, 2, 1, 2])  # fmt: skip
     _, built = report(tmp_path)
     assert row_of(built.clusters, "llirl")[3] == "2"  # n: both seeds in one row
+
+
+@pytest.mark.parametrize(("resolution", "rows"), [(0.0, 1), (0.15, 2)])
+def test_a_run_made_before_the_joint_distance_pools_only_where_no_distance_was_read(
+    tmp_path, resolution, rows
+):
+    """Without a resolution no distance is read, so a run that predates
+    ``method.mixture.distance`` computed as ``joint`` does and pools with it; with one it was
+    judged by the fits' distance: a row of its own."""
+    old = {"zeta": 1e-9, "mixture": {"resolution": resolution}}
+    new = {"zeta": 1e-9, "mixture": {"resolution": resolution, "distance": "joint"}}
+    make_run(tmp_path / "runs", "old", method="llirl", seed=0, method_settings=old,
+             num_clusters=2, assignments=[1, 2, 1, 2])  # fmt: skip
+    make_run(tmp_path / "runs", "new", method="llirl", seed=1, method_settings=new,
+             num_clusters=2, assignments=[1, 2, 1, 2])  # fmt: skip
+    _, built = report(tmp_path)
+    labels = [line.strip("|").split("|")[0].strip() for line in built.clusters.splitlines()]
+    assert sum(label.startswith("llirl") for label in labels) == rows

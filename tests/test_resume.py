@@ -241,6 +241,21 @@ def test_a_saved_config_without_a_setting_added_since_resumes_at_its_neutral_val
     assert differing_keys(saved, current) == {"method.mixture.resolution_clusters": (0, 4)}
 
 
+def test_a_run_saved_before_the_joint_distance_resumes_under_the_fits_distance():
+    """A config without ``method.mixture.distance`` was judged by the fits' distance: it resumes
+    under ``fits`` and is refused under the default ``joint``, naming the key."""
+    from omegaconf import OmegaConf
+
+    from llirl.config import differing_keys
+
+    current = compose_config(*RUN, "method=llirl", "method.mixture.distance=fits")
+    saved = OmegaConf.create(OmegaConf.to_container(current))
+    del saved.method.mixture["distance"]
+    assert differing_keys(saved, current) == {}
+    current.method.mixture.distance = "joint"
+    assert differing_keys(saved, current) == {"method.mixture.distance": ("fits", "joint")}
+
+
 def test_nan_loss_stops_with_the_quantity_period_and_iteration(tmp_path):
     cfg = compose_config(*RUN, "method=ca", "logger=none")
     run = build_run(cfg, tmp_path)

@@ -28,6 +28,7 @@ progress: false               # sweeps run unattended: summary.json and the logg
 method:
   mixture:
     resolution_clusters: 0    # a fixed resolution: the study turns one knob (the kept runs' rule)
+    distance: fits            # the distance of the kept runs (the L = 1..6 resolutions are in its units)
 
 hydra:
   sweeper:

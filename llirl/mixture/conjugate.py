@@ -27,9 +27,12 @@ model fits (walls, clipping) do not hide the differences between tasks.
 Exact evidence grows with every step, so once a model predicts well any difference between two
 visits, however small, is decisive: the known failure of Dirichlet-process mixtures whose
 components are even slightly wrong (more data, more clusters). The ``resolution`` bounds it: a
-period whose own fit lies within ``r`` (a fraction of the targets' spread, RMS over the explored
-inputs) of some cluster's joins the nearest on a coarsened likelihood that does not grow with the
-data; above it the exact evidence judges as before (:meth:`EnvModelMixture.distance`).
+period whose environment lies within ``r`` (a fraction of the targets' spread, RMS over the
+explored inputs) of some cluster's joins the nearest on a coarsened likelihood that does not grow
+with the data; above it the exact evidence judges as before. How far apart two environments lie
+is read from the one model fitted to both (:meth:`EnvModelMixture.joint_distance`): two fits of
+one function from different explorations differ most where one of them extrapolates, a common
+fit does not extrapolate, and it misfits the two only where they really differ.
 """
 
 from __future__ import annotations
@@ -40,7 +43,7 @@ from typing import Any, Literal, overload
 import torch
 from torch import nn
 
-from llirl.choices import LikelihoodMode, check_settings
+from llirl.choices import DistanceRule, LikelihoodMode, check_settings
 from llirl.errors import NumericalError
 from llirl.mixture.information import integrated_time
 from llirl.mixture.mixture import MIN_POSTERIOR, InferenceResult, MixtureBase, check_batch
@@ -147,11 +150,20 @@ class EnvModelMixture(MixtureBase):
             to ``4.0``.
         resolution: ``r``, the smallest difference between environments that can open a
             cluster, as a fraction of the targets' spread (the first period's, per output):
-            a period whose own fit lies within ``r`` of a cluster's (RMS over the explored
-            inputs, on the output where they differ most; :meth:`distance`) joins the nearest
-            such cluster, whatever the exact evidence says, which any difference at all makes
+            a period whose environment lies within ``r`` of a cluster's (RMS over the explored
+            inputs, on the output where they differ most; ``distance``) joins the nearest such
+            cluster, whatever the exact evidence says, which any difference at all makes
             decisive once the model predicts well; beyond it the exact evidence judges.
             ``0``: the exact evidence alone (the paper's rule). Defaults to ``0.15``.
+        distance: how far apart the period's environment and a cluster's lie: ``"joint"``
+            (:meth:`joint_distance`: how much the one model fitted to both misfits each beyond
+            its own fit, scaled to the difference of the two functions) or ``"fits"``
+            (:meth:`fit_distance`: the difference of the two fits, the previous rule). Two
+            explorations of one environment cover different inputs, and each fit extrapolates
+            where the other has data: measured on navigation goals revisited exactly (uniform
+            exploration, 12 pairs), the fits lay 0.04 to 0.37 apart, the joint distance 0.03 to
+            0.06, and goals 0.1 apart 0.18 to 0.44 against 0.14 to 0.23. Defaults to
+            ``"joint"``.
         resolution_clusters: ``L0``: with more clusters than this, the resolution grows with
             the library, ``r * L / L0`` at ``L`` clusters (:attr:`effective_resolution`): a
             library that already covers the tasks with many clusters opens another only for a
@@ -166,11 +178,12 @@ class EnvModelMixture(MixtureBase):
             resolution (the previous default). Defaults to ``4``.
         candidates: with more clusters than this, the exact evidence (a Cholesky factor of
             an ``F x F`` matrix per cluster, most of an inference's cost) is computed for the
-            ``candidates`` clusters nearest the period (:meth:`distance`, a product per
+            ``candidates`` clusters nearest the period (:meth:`fit_distance`, a product per
             cluster: twenty times cheaper) and the others get none (log-likelihood ``-inf``):
-            the cost of a period no longer grows with the library past this size. The
-            distances, the coarsened evidence and the effective-sample correction still see
-            every cluster. ``0``: every cluster, always. Defaults to ``64``, above the clusters
+            the cost of a period no longer grows with the library past this size. The fits'
+            distances and the effective-sample correction still see every cluster; the joint
+            distance, which needs that factor, and so the coarsened evidence, the candidates
+            only. ``0``: every cluster, always. Defaults to ``64``, above the clusters
             of any 50-period run measured, which are therefore unchanged.
         normalise: inputs and targets scaled by the first period's statistics. Defaults to
             ``True``.
@@ -205,6 +218,7 @@ class EnvModelMixture(MixtureBase):
         noise_dof: float | None = 4.0,
         resolution: float = 0.15,
         resolution_clusters: int = 4,
+        distance: DistanceRule = "joint",
         candidates: int = 64,
         normalise: bool = True,
         generator: torch.Generator | None = None,
@@ -216,10 +230,11 @@ class EnvModelMixture(MixtureBase):
         check_settings(lengthscale=lengthscale, prior_precision=prior_precision,
                        min_sigma=min_sigma, noise_dof=noise_dof,
                        num_features=num_features, resolution=resolution,
-                       resolution_clusters=resolution_clusters,
+                       resolution_clusters=resolution_clusters, distance=distance,
                        candidates=candidates)  # fmt: skip
         self.resolution = float(resolution)
         self.resolution_clusters = int(resolution_clusters)
+        self.distance_rule: DistanceRule = distance
         self.candidates = int(candidates)
         self.choose_lengthscale = lengthscale is None
         self.choose_precision = prior_precision is None
@@ -408,31 +423,29 @@ class EnvModelMixture(MixtureBase):
         )
         return per_output.sum(-1), b_n, a_n
 
-    def _predictive(
-        self,
-        stats: tuple[torch.Tensor, ...],
-        new: torch.Tensor,
-        own: tuple[torch.Tensor, torch.Tensor],
-        distance: torch.Tensor,
-    ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
-        """``log p(D | cluster l)`` for the existing clusters and a new one, ``[L + 1]``, and
-        the period's own posterior-mean fit ``own`` ``(weights, noise variance)``, the new
-        cluster's (whose log marginal is ``new``). Past ``candidates`` clusters only the
-        nearest by ``distance`` have an exact evidence; the others' is ``-inf``."""
-        n, gram, cross, square = stats
-        if not self.num_clusters:
-            return new.view(1), own
-        keep: slice | torch.Tensor = slice(None)
+    def _candidates(self, screen: torch.Tensor) -> slice | torch.Tensor:
+        """The clusters whose joint statistics are factored this period: all of them, or past
+        ``candidates`` clusters the nearest by the fits' distance ``screen`` (sorted)."""
         if 0 < self.candidates < self.num_clusters:
-            keep = torch.topk(distance, self.candidates, largest=False).indices.sort().values
+            return torch.topk(screen, self.candidates, largest=False).indices.sort().values
+        return slice(None)
+
+    def _joint(
+        self, stats: tuple[torch.Tensor, ...], keep: slice | torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(log p(D | cluster l) [L], joint posterior-mean weights [K, F, D])``: each kept
+        cluster's predictive of the period (its statistics with the period's against its own;
+        the others' is ``-inf``) and the weights of the one model fitted to both, from one
+        Cholesky factor per kept cluster."""
+        n, gram, cross, square = stats
         joint_gram = self._scratch(self.num_clusters if isinstance(keep, slice) else len(keep))
         torch.add(self.gram[keep], gram, out=joint_gram)
-        joint, _, _ = self._posterior(self.count[keep] + n, joint_gram, self.cross[keep] + cross,
-                                      self.square[keep] + square, scratch=True)  # fmt: skip
+        joint, mean, _ = self._posterior(self.count[keep] + n, joint_gram, self.cross[keep] + cross,
+                                         self.square[keep] + square, scratch=True)  # fmt: skip
         raw = joint - self.evidence[keep]
         if not isinstance(keep, slice):
             raw = raw.new_full((self.num_clusters,), -math.inf).index_copy(0, keep, raw)
-        return torch.cat([raw, new.view(1)]), own
+        return raw, mean
 
     def _scratch(self, clusters: int) -> torch.Tensor:
         """A ``[clusters, F, F]`` work buffer for the joint statistics, kept between periods
@@ -479,8 +492,9 @@ class EnvModelMixture(MixtureBase):
         episodes: torch.Tensor | None,
         weight: torch.Tensor | None,
     ) -> tuple[torch.Tensor, list[float] | None]:
-        """The log predictives of :meth:`_predictive` ``[L + 1]`` in the configured units, and with
-        ``likelihood="ess"`` the integrated autocorrelation times measured.
+        """The log predictives ``[L + 1]`` (:meth:`_joint`'s, then the new cluster's) in the
+        configured units, and with ``likelihood="ess"`` the integrated autocorrelation times
+        measured.
 
         ``"ess"``: each cluster's evidence against the new one, ``raw_l - raw_new``, is a sum of
         per-step log-likelihood ratios; the integrated autocorrelation time ``tau_l`` of each
@@ -501,7 +515,7 @@ class EnvModelMixture(MixtureBase):
         times = integrated_time(torch.cat([ratios, per_sample[-1:]]), episodes)
         return raw / times.max(), times.tolist()
 
-    def distance(self, gram: torch.Tensor, own_mean: torch.Tensor) -> torch.Tensor:
+    def fit_distance(self, gram: torch.Tensor, own_mean: torch.Tensor) -> torch.Tensor:
         """``[L]``: how far the period's environment lies from each cluster's, in normalised
         target units: the root mean square, over the explored inputs, of the difference between
         the cluster's posterior-mean function and the period's own fit, on the output where it
@@ -527,6 +541,50 @@ class EnvModelMixture(MixtureBase):
         squared = torch.minimum(on_period, on_cluster).clamp_min(0)  # [L, D]
         return squared.amax(-1).sqrt()
 
+    def joint_distance(
+        self,
+        stats: tuple[torch.Tensor, ...],
+        own_mean: torch.Tensor,
+        joint_mean: torch.Tensor,
+        keep: slice | torch.Tensor,
+    ) -> torch.Tensor:
+        """``[L]``: how far the period's environment lies from each kept cluster's (the others:
+        ``inf``), in normalised target units, read from the one model fitted to both.
+
+        Where two environments are one, a common model fits both as well as their own fits do;
+        where they differ, it misfits each by part of the difference. Its excess squared error
+        over the period's own fit on the period's inputs, ``e_p = Delta_p^T G_p Delta_p`` with
+        ``Delta_p`` the joint weights minus the period's, plus the same over the cluster's
+        fit on the cluster's inputs, ``e_c``, is the between-group sum of squares of a two-
+        sample comparison: ``(e_p + e_c) (1 / n_p + 1 / n_c)`` is the squared difference of two
+        functions a constant apart, whatever the two sample sizes (``n``: the summed sample
+        weights, the Gram matrices' constant entry). Taken on the output where it is largest.
+
+        Unlike :meth:`fit_distance`, nothing here extrapolates: two explorations of one
+        environment that cover different inputs give two fits that part where either has no
+        data, but one common fit that fits both. ``G_c Delta_c`` comes from the normal
+        equations, ``(G_c + G_p + alpha) m_j = C_c + C_p`` and ``(G_c + alpha) m_c = C_c``:
+        ``G_c Delta_c = C_p - G_p m_j - alpha Delta_c``, without the cluster's Gram matrix.
+
+        Args:
+            stats: the period's (weighted) statistics ``(n, G_p, C_p, S_p)``.
+            own_mean: the period's own posterior-mean weights ``[F, D]``.
+            joint_mean: the joint posterior-mean weights of the kept clusters ``[K, F, D]``.
+            keep: which clusters ``joint_mean`` is of (:meth:`_candidates`).
+        """
+        _, gram, cross, _ = stats
+        fitted = torch.matmul(gram, joint_mean)  # G_p m_j [K, F, D]
+        on_period = (joint_mean - own_mean) * (fitted - gram @ own_mean)
+        delta = joint_mean - self.fit_mean[keep]
+        on_cluster = delta * (cross - fitted - self.prior_precision * delta)
+        excess = (on_period.sum(-2) + on_cluster.sum(-2)).clamp_min(0)  # [K, D]
+        samples = self.gram[keep, 0, 0].clamp_min(1e-12).unsqueeze(-1)
+        scale = 1.0 / gram[0, 0].clamp_min(1e-12) + 1.0 / samples
+        kept = (excess * scale).amax(-1).sqrt()
+        if isinstance(keep, slice):
+            return kept
+        return kept.new_full((self.num_clusters,), math.inf).index_copy(0, keep, kept)
+
     @staticmethod
     def _coarsened(distance: torch.Tensor) -> torch.Tensor:
         """``[L + 1]``: the coarsened log-likelihoods, ``-k / 2 (d_l / r)^2`` for each cluster at
@@ -548,21 +606,32 @@ class EnvModelMixture(MixtureBase):
         """``(log-likelihoods [L + 1], integrated times or None, distances / r [L] or None)``.
 
         Without a resolution: the exact evidence in the configured units. With one: the exact
-        evidence where some cluster lies further than the resolution, the coarsened evidence
-        (:meth:`_coarsened`) where one lies within it: whatever the exact evidence says, a
-        difference smaller than the resolution is not another environment; above it, the exact
-        evidence judges as before. (The posterior's prior is added by the caller.)
+        evidence where no cluster lies within the resolution, the coarsened evidence
+        (:meth:`_coarsened`) where one does: whatever the exact evidence says, a difference
+        smaller than the resolution is not another environment; above it, the exact evidence
+        judges as before. (The posterior's prior is added by the caller.)
         """
         n, gram, cross, square = stats
         new, own_mean, own_variance = self._posterior(n, gram, cross, square)
-        distance = self.distance(gram, own_mean)
         resolution = self.effective_resolution
+        if not self.num_clusters:
+            exact, times = self._in_units((new.view(1), (own_mean, own_variance)), phi, yn,
+                                          episodes, weight)  # fmt: skip
+            return exact, times, (gram.new_zeros(0) if resolution > 0 else None)
+        screen = self.fit_distance(gram, own_mean)
+        keep = self._candidates(screen)
+        joint: tuple[torch.Tensor, torch.Tensor] | None = None
+        distance = screen
+        if resolution > 0 and self.distance_rule == "joint":
+            joint = self._joint(stats, keep)
+            distance = self.joint_distance(stats, own_mean, joint[1], keep)
         scaled = distance / resolution if resolution > 0 else None
         if scaled is not None and bool((scaled <= 1.0).any()):
-            # the coarsened evidence decides: the exact one (a Cholesky factor per candidate) and
-            # its effective-sample correction are not needed
+            # the coarsened evidence decides: the exact one and its effective-sample
+            # correction are not needed
             return self._coarsened(scaled), None, scaled
-        predictive = self._predictive(stats, new, (own_mean, own_variance), distance)
+        raw = (joint if joint is not None else self._joint(stats, keep))[0]
+        predictive = (torch.cat([raw, new.view(1)]), (own_mean, own_variance))
         exact, times = self._in_units(predictive, phi, yn, episodes, weight)
         return exact, times, scaled
 

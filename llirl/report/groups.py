@@ -100,6 +100,12 @@ def _at_most(limit: int, count: int | None, beyond: Any) -> Any:
     return limit if count is not None and count <= limit else beyond
 
 
+def _resolution(run: Run) -> Any:
+    """The run's ``method.mixture.resolution`` (``None`` where it has none)."""
+    method = (run.config or {}).get("method") or {}
+    return (method.get("mixture") or {}).get("resolution")
+
+
 #: Settings added after runs were made, with the value such a run computed as: the new
 #: setting's default where the run stayed within it (a run of at most 64 clusters judged every
 #: cluster exactly, as ``candidates: 64`` does; one of at most 50 periods evaluated every task, as
@@ -116,6 +122,10 @@ BACKFILLED_SETTINGS: dict[str, Callable[[Run], Any]] = {
     # the resolution grows only past 4 clusters: a run that never had more computed alike
     "method.mixture.resolution_clusters": lambda run: _at_most(
         4, run.summary.get("num_clusters"), ADDED_SETTINGS["method.mixture.resolution_clusters"]
+    ),
+    # without a resolution no distance is read: such a run computed as the default does
+    "method.mixture.distance": lambda run: (
+        "joint" if _resolution(run) == 0 else ADDED_SETTINGS["method.mixture.distance"]
     ),
 }
 
