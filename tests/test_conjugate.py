@@ -480,14 +480,15 @@ def _distinct_periods(num: int, seed: int = 0):
         yield x, y, torch.arange(400) // 100
 
 
-@pytest.mark.parametrize("resolution", [0.0, 0.15])
-def test_the_candidate_screen_chooses_as_every_cluster_does(resolution):
-    """Past ``candidates`` clusters only the nearest get the exact evidence: the same clusters
-    as with every cluster judged, the others' log-likelihood -inf; up to ``candidates``
-    clusters nothing changes, bit for bit."""
+@pytest.mark.parametrize(("resolution", "distance"), [(0.0, "joint"), (0.15, "joint"),
+                                                     (0.15, "fits")])  # fmt: skip
+def test_the_candidate_screen_chooses_as_every_cluster_does(resolution, distance):
+    """Past ``candidates`` clusters only the nearest get the exact evidence (and, with the joint
+    distance, a distance): the same clusters as with every cluster judged, the others'
+    log-likelihood -inf; up to ``candidates`` clusters nothing changes, bit for bit."""
     runs = {}
     for candidates in (0, 3, 64):
-        m = EnvModelMixture(3, 1, generator=torch.Generator().manual_seed(1),
+        m = EnvModelMixture(3, 1, generator=torch.Generator().manual_seed(1), distance=distance,
                             resolution=resolution, candidates=candidates)  # fmt: skip
         runs[candidates] = [m.infer(x, y, e) for x, y, e in _distinct_periods(12)]
     clusters = {c: [r.cluster for r in rs] for c, rs in runs.items()}
