@@ -21,6 +21,7 @@ method:
     noise_dof: null
     resolution: 0.15
     resolution_clusters: 4
+    distance: joint
     candidates: 64
   zeta: 1.0e-09
   normalise: true
@@ -82,6 +83,6 @@ policy:
   init_std: 1.0
 checkpoint:
   keep: 2
-progress: true
+progress: false
 resume: false
 overwrite: false
