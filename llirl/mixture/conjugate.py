@@ -228,10 +228,9 @@ class EnvModelMixture(MixtureBase):
                          temperature=temperature, hard_counts=hard_counts, normalise=normalise,
                          device=device)  # fmt: skip
         check_settings(lengthscale=lengthscale, prior_precision=prior_precision,
-                       min_sigma=min_sigma, noise_dof=noise_dof,
-                       num_features=num_features, resolution=resolution,
-                       resolution_clusters=resolution_clusters, distance=distance,
-                       candidates=candidates)  # fmt: skip
+                       min_sigma=min_sigma, noise_dof=noise_dof, num_features=num_features,
+                       resolution=resolution, resolution_clusters=resolution_clusters,
+                       distance=distance, candidates=candidates)  # fmt: skip
         self.resolution = float(resolution)
         self.resolution_clusters = int(resolution_clusters)
         self.distance_rule: DistanceRule = distance
