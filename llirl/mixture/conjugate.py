@@ -422,10 +422,11 @@ class EnvModelMixture(MixtureBase):
         )
         return per_output.sum(-1), b_n, a_n
 
-    def _candidates(self, screen: torch.Tensor) -> slice | torch.Tensor:
+    def _candidates(self, screen: torch.Tensor | None) -> slice | torch.Tensor:
         """The clusters whose joint statistics are factored this period: all of them, or past
-        ``candidates`` clusters the nearest by the fits' distance ``screen`` (sorted)."""
-        if 0 < self.candidates < self.num_clusters:
+        ``candidates`` clusters the nearest by the fits' distance ``screen`` (sorted; ``None``
+        where it was not needed, :meth:`_judge`)."""
+        if screen is not None and 0 < self.candidates < self.num_clusters:
             return torch.topk(screen, self.candidates, largest=False).indices.sort().values
         return slice(None)
 
@@ -617,14 +618,17 @@ class EnvModelMixture(MixtureBase):
             exact, times = self._in_units((new.view(1), (own_mean, own_variance)), phi, yn,
                                           episodes, weight)  # fmt: skip
             return exact, times, (gram.new_zeros(0) if resolution > 0 else None)
-        screen = self.fit_distance(gram, own_mean)
+        by_fits = resolution > 0 and self.distance_rule == "fits"
+        # the fits' distance: the rule's own, or the screen of the candidates
+        screened = by_fits or 0 < self.candidates < self.num_clusters
+        screen = self.fit_distance(gram, own_mean) if screened else None
         keep = self._candidates(screen)
         joint: tuple[torch.Tensor, torch.Tensor] | None = None
         distance = screen
-        if resolution > 0 and self.distance_rule == "joint":
+        if resolution > 0 and not by_fits:
             joint = self._joint(stats, keep)
             distance = self.joint_distance(stats, own_mean, joint[1], keep)
-        scaled = distance / resolution if resolution > 0 else None
+        scaled = distance / resolution if distance is not None and resolution > 0 else None
         if scaled is not None and bool((scaled <= 1.0).any()):
             # the coarsened evidence decides: the exact one and its effective-sample
             # correction are not needed
