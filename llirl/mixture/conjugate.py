@@ -659,9 +659,9 @@ class EnvModelMixture(MixtureBase):
         """Empirical Bayes on the first period: the lengthscale and prior precision that were
         not given are set to the grid values of the largest marginal likelihood.
 
-        One eigendecomposition of ``Phi^T Phi`` per lengthscale serves every precision:
-        ``log|alpha I + G| = sum log(lambda_i + alpha)`` and the fit term is a weighted sum of
-        squares in the eigenbasis.
+        One batched Cholesky factorisation per lengthscale serves every precision (``alpha I +
+        Phi^T Phi`` for each ``alpha`` at once: half the time of one eigendecomposition, which
+        would serve them too).
         """
         if not (self.choose_lengthscale or self.choose_precision):
             return
@@ -679,14 +679,17 @@ class EnvModelMixture(MixtureBase):
         for lengthscale in lengthscales:
             self.features.lengthscale.fill_(lengthscale)
             n, gram, cross, square = self._statistics(x, y)
-            eigenvalues, vectors = torch.linalg.eigh(gram)
-            projected = (vectors.T @ cross).pow(2)  # [F, D]
-            shifted = eigenvalues.clamp_min(0).unsqueeze(0) + precisions.unsqueeze(1)  # [A, F]
-            fit = (projected.unsqueeze(0) / shifted.unsqueeze(-1)).sum(1)  # [A, D]
-            logdet = torch.log(shifted).sum(-1)  # [A]
-            values, _, _ = self._evidence(
-                n.expand(len(precisions)), logdet, fit, square, gram.shape[-1], precisions
-            )
+            f = gram.shape[-1]
+            shifted = gram.expand(len(precisions), f, f).clone()
+            shifted.diagonal(dim1=-2, dim2=-1).add_(precisions.to(gram).unsqueeze(-1))
+            chol, info = torch.linalg.cholesky_ex(shifted)  # [A, F, F]
+            solved = torch.linalg.solve_triangular(chol, cross.expand(len(precisions), -1, -1),
+                                                   upper=False)  # fmt: skip
+            fit = solved.pow(2).sum(-2)  # [A, D]: C^T (alpha I + G)^-1 C
+            logdet = 2 * torch.log(torch.diagonal(chol, dim1=-2, dim2=-1)).sum(-1)  # [A]
+            values, _, _ = self._evidence(n.expand(len(precisions)), logdet, fit, square, f,
+                                          precisions)  # fmt: skip
+            values = torch.where(info == 0, values, -math.inf)
             i = int(values.argmax())
             if float(values[i]) > best[0]:
                 best = (float(values[i]), lengthscale, float(precisions[i]))
