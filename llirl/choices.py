@@ -22,6 +22,10 @@ StartMode = Literal["cluster", "compare"]
 DistanceRule = Literal["joint", "fits"]
 NewPolicyInit = Literal["from_best", "from_last", "random"]
 
+#: A setting the method decides from what the environment says of itself
+#: (:mod:`llirl.methods.env_fit`).
+AUTO = "auto"
+
 MIXTURES: tuple[str, ...] = ("conjugate", "mlp")
 LIKELIHOODS: tuple[str, ...] = ("ess", "episode", "sum", "mean")
 CANDIDATE_INITS: tuple[str, ...] = ("copy_best", "random")
@@ -60,6 +64,8 @@ class Range:
     nullable: bool = False
     #: ``inf`` is allowed too (a limit: a new cluster every period, Gaussian noise)
     infinite: bool = False
+    #: ``"auto"`` is allowed too (decided from the environment)
+    automatic: bool = False
 
 
 #: The methods' numeric settings, by name (the same name in every method that has it).
@@ -74,12 +80,18 @@ RANGES: dict[str, Range] = {
     "candidates": Range(lambda v: v >= 0, ">= 0 (0: every cluster)", integer=True),
     "num_features": Range(lambda v: v >= 0, ">= 0", integer=True),
     "lengthscale": Range(lambda v: v > 0 and math.isfinite(v), "finite and > 0", nullable=True),
-    "prior_precision": Range(lambda v: v > 0 and math.isfinite(v), "finite and > 0", nullable=True),
+    "prior_precision": Range(
+        lambda v: v > 0 and math.isfinite(v),
+        "finite and > 0 (null: the first period's data choose it; auto: from the env)",
+        nullable=True,
+        automatic=True,
+    ),
     "noise_dof": Range(
         lambda v: v > 0,
-        "> 0 (inf: Gaussian noise; null: the env config's choice)",
+        "> 0 (inf or null: Gaussian noise; auto: from the env)",
         nullable=True,
         infinite=True,
+        automatic=True,
     ),
     "temperature": Range(lambda v: v > 0 and math.isfinite(v), "finite and > 0"),
     "model_lr": Range(lambda v: v > 0 and math.isfinite(v), "finite and > 0"),
@@ -90,7 +102,7 @@ RANGES: dict[str, Range] = {
     "candidate_fit_epochs": Range(lambda v: v >= 0, ">= 0", integer=True),
     "holdout": Range(lambda v: 0 <= v < 1, "in [0, 1)"),
     "explore_episodes": Range(
-        lambda v: v >= 1, ">= 1 (or null for the env's default)", integer=True, nullable=True
+        lambda v: v >= 1, ">= 1 (or auto: from the env)", integer=True, automatic=True
     ),
     "pretrain_iterations": Range(lambda v: v >= 1, ">= 1", integer=True),
     "history": Range(lambda v: v >= 1, ">= 1", integer=True),
@@ -105,24 +117,32 @@ RANGES: dict[str, Range] = {
 CHOICES: dict[str, tuple[Any, ...]] = {
     "mixture": MIXTURES,
     "likelihood": LIKELIHOODS,
-    "explore": (None, *EXPLORE_MODES),
+    "explore": (AUTO, *EXPLORE_MODES),
     "candidate_init": CANDIDATE_INITS,
     "model_optimizer": MODEL_OPTIMIZERS,
     "new_policy_init": NEW_POLICY_INITS,
     "start": START_MODES,
     "distance": DISTANCE_RULES,
-    "model": (None, "g1", "g2", "g3", "gr"),
+    "model": (AUTO, "g1", "g2", "g3", "gr"),
 }
 
 
-def check_settings(**settings: Any) -> None:
+def check_settings(*, automatic: bool = True, **settings: Any) -> None:
     """Refuses (``ValueError``, naming it) any setting outside :data:`RANGES` / :data:`CHOICES`;
-    names in neither are not checked here."""
+    names in neither are not checked here. ``automatic=False`` refuses ``"auto"`` too (a
+    mixture takes numbers: the method decides its ``auto`` settings before building it)."""
     for name, value in settings.items():
+        if value == AUTO and not automatic:
+            raise ValueError(
+                f"{name} must be a value here, got 'auto' (LLIRL decides its auto settings "
+                "from the env: llirl.methods.env_fit.fit_to_env)"
+            )
         if name in CHOICES and value not in CHOICES[name]:
             raise ValueError(f"{name} must be one of {CHOICES[name]}, got {value!r}")
         limits = RANGES.get(name)
         if limits is None or (value is None and limits.nullable):
+            continue
+        if value == AUTO and limits.automatic:
             continue
         if value is None or isinstance(value, bool) or not limits.test(float(value)):
             raise ValueError(f"{name} must be {limits.text}, got {value!r}")

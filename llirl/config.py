@@ -16,9 +16,9 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from llirl.choices import CHOICES, EXPLORE_MODES, RANGES, SCHEDULE_KINDS, SCHEDULE_ORDERS
+from llirl.choices import AUTO, CHOICES, RANGES, SCHEDULE_KINDS, SCHEDULE_ORDERS
 from llirl.errors import ConfigError
-from llirl.rundir import ADDED_SETTINGS, RESUME_FREE_KEYS, predates
+from llirl.rundir import ADDED_SETTINGS, MOVED_SETTINGS, RESUME_FREE_KEYS, moved_settings, predates
 from llirl.schema import MIXTURE_SCHEMAS
 
 #: The paper's number of periods, used when neither ``schedule.num_periods`` nor a tasks file
@@ -157,19 +157,6 @@ def _validate_learner(cfg: DictConfig) -> None:
 
 def _validate_env(cfg: DictConfig) -> None:
     """The environment settings beyond the horizon (the keys an env config has)."""
-    env = _get(cfg, "env")
-    if "explore_episodes" in env:
-        check_range(cfg, "env.explore_episodes", lambda v: v >= 1, ">= 1", integer=True)
-    if _get(cfg, "env.model", None) is not None:
-        _check_choice(cfg, "env.model", tuple(c for c in CHOICES["model"] if c is not None))
-    if _get(cfg, "env.explore", None) is not None:
-        _check_choice(cfg, "env.explore", EXPLORE_MODES)
-    if _get(cfg, "env.noise_dof", None) is not None:
-        check_range(
-            cfg, "env.noise_dof", lambda v: v > 0, "> 0 (inf: Gaussian noise)", infinite=True
-        )
-    if _get(cfg, "env.prior_precision", None) is not None:
-        check_range(cfg, "env.prior_precision", lambda v: v > 0, "> 0")
     if _get(cfg, "env.velocity_range", None) is not None:
         rng = _get(cfg, "env.velocity_range")
         ok = OmegaConf.is_list(rng) and len(rng) == 2
@@ -228,6 +215,11 @@ def _check_settings(cfg: DictConfig, prefix: str, names: list[str]) -> None:
         key = f"{prefix}.{name}"
         if name in RANGES:
             limits = RANGES[name]
+            value = _get(cfg, key, None)
+            if limits.automatic and value == AUTO:
+                continue
+            if limits.automatic and isinstance(value, str):
+                raise ConfigError(key, f"must be {limits.text}, got {value!r}")
             check_range(cfg, key, limits.test, limits.text, integer=limits.integer,
                         optional=limits.nullable, infinite=limits.infinite)  # fmt: skip
         if name in CHOICES:
@@ -336,6 +328,11 @@ def _check_moved(key: str, value: str) -> None:
         raise ConfigError(
             key, f"is a config group now: choose the family with method/mixture={value}"
         )
+    if key in MOVED_SETTINGS:
+        new = MOVED_SETTINGS[key]
+        raise ConfigError(
+            key, f"is LLIRL's setting now (auto: decided from the env): {new}={value}"
+        )
     head, _, name = key.partition(".")
     if head == "method" and name in MOVED_KEYS:
         new, family = MOVED_KEYS[name]
@@ -348,8 +345,9 @@ def _check_moved(key: str, value: str) -> None:
 
 def differing_keys(saved: DictConfig, current: DictConfig) -> dict[str, tuple[Any, Any]]:
     """Dotted keys whose values differ between two configurations, each with its saved and its
-    current value (a key one of them lacks: ``None``; resume-free keys left out, and a key of
-    :data:`~llirl.rundir.ADDED_SETTINGS` the saved one lacks counts as its neutral value)."""
+    current value (a key one of them lacks: ``None``; resume-free keys left out, a key of
+    :data:`~llirl.rundir.ADDED_SETTINGS` the saved one lacks counts as its neutral value, and
+    a saved key of :data:`~llirl.rundir.MOVED_SETTINGS` is read under its new key)."""
 
     def flat(cfg: DictConfig) -> dict[str, Any]:
         out: dict[str, Any] = {}
@@ -364,7 +362,7 @@ def differing_keys(saved: DictConfig, current: DictConfig) -> dict[str, tuple[An
         walk(OmegaConf.to_container(cfg, resolve=True), "")
         return out
 
-    a, b = flat(saved), flat(current)
+    a, b = moved_settings(flat(saved)), flat(current)
     for key, neutral in ADDED_SETTINGS.items():
         if key in b and predates(a, key):
             a[key] = neutral

@@ -84,6 +84,57 @@ ADDED_SETTINGS: dict[str, Any] = {
 }
 
 
+#: Settings that moved: each old dotted key of a saved ``config.yaml`` and its key now. LLIRL's
+#: env-dependent settings were the env config's (``env.model``, with ``method.model: null``
+#: meaning "the env config's"); they are the method's now, ``auto`` deciding them from the env.
+MOVED_SETTINGS: dict[str, str] = {
+    "env.model": "method.model",
+    "env.explore_episodes": "method.explore_episodes",
+    "env.explore": "method.explore",
+    "env.noise_dof": "method.mixture.noise_dof",
+    "env.prior_precision": "method.mixture.prior_precision",
+}
+#: What LLIRL took where the env config said nothing (``null``) before the settings moved.
+_UNSAID = {"model": "g1", "explore_episodes": 1, "explore": "uniform", "noise_dof": 4.0,
+           "prior_precision": None}  # fmt: skip
+_LOCOMOTION = {**_UNSAID, "model": "gr", "explore_episodes": 3}
+_LOCOMOTION_ENVS = ("hopper_vel", "halfcheetah_vel", "ant_vel", "dmc_hopper_vel",
+                    "dmc_cheetah_vel", "dmc_quadruped_vel")  # fmt: skip
+#: What LLIRL took on each shipped env config for :data:`MOVED_SETTINGS` before they moved: what
+#: ``auto`` gives it now. A saved run that took that is read as ``auto``; one that took another
+#: value (an override) keeps it, under the new key.
+ENV_SETTINGS_BEFORE: dict[str, dict[str, Any]] = {
+    "navigation/goal": _UNSAID,
+    "navigation/puddle": {
+        **_UNSAID,
+        "model": "g2",
+        "explore": "env",
+        "noise_dof": math.inf,
+        "prior_precision": 0.1,
+    },
+    "navigation/both": {**_UNSAID, "model": "g3", "noise_dof": math.inf},
+    **{f"locomotion/{name}": _LOCOMOTION for name in _LOCOMOTION_ENVS},
+}
+
+
+def moved_settings(settings: dict[str, Any]) -> dict[str, Any]:
+    """A run's flattened ``settings`` in today's keys (:data:`MOVED_SETTINGS`): each old env key
+    leaves; where the method left the setting to the env (``null``), the method's key takes
+    ``auto`` if LLIRL took what the shipped env config gave, else the value it took."""
+    if not any(old in settings for old in MOVED_SETTINGS):
+        return settings
+    out = dict(settings)
+    before = ENV_SETTINGS_BEFORE.get(str(out.get("env.name")))
+    for old, new in MOVED_SETTINGS.items():
+        if old not in out:
+            continue
+        name, value = old.partition(".")[2], out.pop(old)
+        if new in out and out[new] is None:
+            took = _UNSAID[name] if value is None else value
+            out[new] = "auto" if before is not None and before[name] == took else took
+    return out
+
+
 def predates(settings: dict[str, Any], key: str) -> bool:
     """Whether a run's flattened ``settings`` (dotted keys) come from before ``key`` existed:
     they lack it but hold its parent's other settings (a run of another method family, which

@@ -9,7 +9,7 @@ Hydra refuses a value of the wrong type (``train.episodes=abc``) or a key that d
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Optional
+from typing import Any, Optional, Union
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
@@ -77,11 +77,6 @@ class NavigationEnvSchema:
     name: str = MISSING
     variant: str = MISSING
     horizon: int = 100
-    model: str = MISSING
-    explore_episodes: int = 1
-    explore: Optional[str] = None  # noqa: UP045
-    noise_dof: Optional[float] = None  # noqa: UP045
-    prior_precision: Optional[float] = None  # noqa: UP045
 
 
 @dataclass
@@ -91,11 +86,6 @@ class LocomotionEnvSchema:
     robot: str = MISSING
     horizon: int = 100
     velocity_range: Optional[list[float]] = None  # noqa: UP045
-    model: str = "gr"
-    explore_episodes: int = 3
-    explore: Optional[str] = None  # noqa: UP045
-    noise_dof: Optional[float] = None  # noqa: UP045
-    prior_precision: Optional[float] = None  # noqa: UP045
 
 
 @dataclass
@@ -107,11 +97,6 @@ class DMControlEnvSchema:
     velocity_range: list[float] = MISSING
     alive_bonus: float = 0.0
     velocity_coef: float = 1.0
-    model: str = "gr"
-    explore_episodes: int = 3
-    explore: Optional[str] = None  # noqa: UP045
-    noise_dof: Optional[float] = None  # noqa: UP045
-    prior_precision: Optional[float] = None  # noqa: UP045
 
 
 @dataclass
@@ -136,10 +121,10 @@ class LLIRLSchema:
     temperature: float = MISSING
     hard_counts: bool = MISSING
     window: int = MISSING
-    model: Optional[str] = MISSING  # noqa: UP045
+    model: str = MISSING
     state_change: bool = MISSING
-    explore_episodes: Optional[int] = MISSING  # noqa: UP045
-    explore: Optional[str] = MISSING  # noqa: UP045
+    explore_episodes: Union[int, str] = MISSING  # noqa: UP007
+    explore: str = MISSING
     new_policy_init: str = MISSING
     start: str = MISSING
     start_margin: float = MISSING
@@ -156,9 +141,9 @@ class ConjugateMixtureSchema:
     _partial_: bool = MISSING
     num_features: int = MISSING
     lengthscale: Optional[float] = MISSING  # noqa: UP045
-    prior_precision: Optional[float] = MISSING  # noqa: UP045
+    prior_precision: Optional[Union[float, int, str]] = MISSING  # noqa: UP007, UP045
     min_sigma: float = MISSING
-    noise_dof: Optional[float] = MISSING  # noqa: UP045
+    noise_dof: Optional[Union[float, int, str]] = MISSING  # noqa: UP007, UP045
     resolution: float = MISSING
     resolution_clusters: int = MISSING
     distance: str = MISSING

@@ -263,11 +263,11 @@ def test_llirl_and_both_mixtures_default_to_the_method_config():
     """``LLIRL(...)``, ``EnvModelMixture(...)`` and ``MLPEnvMixture(...)`` built by hand default
     to what ``method=llirl`` runs with ``method/mixture=conjugate`` / ``mlp``: the method's keys
     (those every family shares among them) and the family's own; a key the config leaves to the
-    env config (``null``) defaults to what an env config that sets nothing gives."""
+    env (``auto``) defaults to what an env that says nothing of itself gives."""
     import inspect
 
     from llirl.methods import LLIRL
-    from llirl.methods.base import RunInfo
+    from llirl.methods.env_fit import fit_to_env
     from llirl.mixture import EnvModelMixture, MLPEnvMixture
 
     settings = _yaml_settings(CONF / "method" / "llirl.yaml")
@@ -275,9 +275,10 @@ def test_llirl_and_both_mixtures_default_to_the_method_config():
                 for f in ("conjugate", "mlp")}  # fmt: skip
     params = inspect.signature(LLIRL.__init__).parameters
     assert params["mixture"].default == "conjugate"
-    assert params["explore"].default is None and settings["explore"] is None
-    assert RunInfo.explore == "uniform"
-    conjugate = {**settings, **families["conjugate"], "noise_dof": RunInfo.noise_dof}
+    assert params["explore"].default == "auto" and settings["explore"] == "auto"
+    bare = fit_to_env(object())
+    conjugate = {**settings, **families["conjugate"], "noise_dof": bare.noise_dof,
+                 "prior_precision": bare.prior_precision}  # fmt: skip
     mlp = {**settings, **families["mlp"]}
     for cls, expected, own in ((LLIRL, settings, settings),
                                (EnvModelMixture, conjugate, families["conjugate"]),

@@ -202,35 +202,71 @@ def test_method_model_overrides_the_env_model(tmp_path):
     assert r2.method.kind == "g1" and r2.method.mixture.out_dim == 4  # the paper's h = 4
 
 
-def test_an_env_config_sets_the_exploration_and_the_noise_the_method_leaves_open(tmp_path):
-    """Type II's env config asks for its own explorer (waypoints) and Gaussian noise; the
-    method's own setting wins when given; Type I keeps the defaults (uniform, Student-t 4)."""
-    puddle = ("env=navigation/puddle", "method=llirl")
-    r = build_run(compose_config(*TINY, *puddle), tmp_path / "a")
-    assert r.method.explore == "env" and r.method.mixture.noise_dof is None
-    r = build_run(compose_config(*TINY, *puddle, "method.explore=uniform",
-                                 "method.mixture.noise_dof=8"), tmp_path / "b")  # fmt: skip
-    assert r.method.explore == "uniform" and r.method.mixture.noise_dof == 8.0
-    r = build_run(compose_config(*TINY, "method=llirl"), tmp_path / "c")
-    assert r.method.explore == "uniform" and r.method.mixture.noise_dof == 4.0
-    r = build_run(compose_config(*TINY, "method=llirl",
-                                 "method.mixture.noise_dof=inf"), tmp_path / "d")  # fmt: skip
+def test_auto_settings_follow_what_the_env_says_of_itself(tmp_path):
+    """Type II's puddles (local, the dynamics alone) get the env's own explorer, Gaussian noise
+    and a fixed prior precision; Type III (local, both) Gaussian noise only; Type I the defaults
+    (uniform, Student-t 4, the prior chosen); a value given in place of ``auto`` wins."""
+    built = {}
+    for env in ("puddle", "both", "goal"):
+        cfg = compose_config(*TINY, f"env=navigation/{env}", "method=llirl")
+        r = build_run(cfg, tmp_path / env)
+        m = r.method
+        built[env] = (m.kind, m.explore, m.explore_episodes, m.mixture.noise_dof,
+                      m.mixture.choose_precision, m.mixture.prior_precision)  # fmt: skip
+    assert built["puddle"] == ("g2", "env", 1, None, False, 0.1)  # noise_dof None: Gaussian
+    assert built["both"][:5] == ("g3", "uniform", 1, None, True)
+    assert built["goal"][:5] == ("g1", "uniform", 1, 4.0, True)
+    r = build_run(compose_config(*TINY, "env=navigation/puddle", "method=llirl",
+                                 "method.explore=uniform", "method.mixture.noise_dof=8",
+                                 "method.mixture.prior_precision=2", "method.explore_episodes=2"),
+                  tmp_path / "given")  # fmt: skip
+    m = r.method
+    assert (m.explore, m.explore_episodes, m.mixture.noise_dof) == ("uniform", 2, 8.0)
+    assert m.mixture.prior_precision == 2.0 and not m.mixture.choose_precision
+    cfg = compose_config(*TINY, "env=navigation/puddle", "method=llirl",
+                         "method.mixture.prior_precision=null")  # fmt: skip
+    r = build_run(cfg, tmp_path / "chosen")
+    assert r.method.mixture.choose_precision
+    r = build_run(compose_config(*TINY, "method=llirl", "method.mixture.noise_dof=inf"),
+                  tmp_path / "inf")  # fmt: skip
     assert r.method.mixture.noise_dof is None  # the t-distribution's limit: Gaussian
 
 
-def test_type_ii_fixes_the_prior_precision_other_envs_choose_it(tmp_path):
-    """Type II's env config fixes the models' prior precision (0.1); the method's setting wins;
-    ``env.prior_precision=null`` and every other env leave it to the first period's data."""
-    puddle = ("env=navigation/puddle", "method=llirl")
-    mixture = build_run(compose_config(*TINY, *puddle), tmp_path / "a").method.mixture
-    assert mixture.prior_precision == 0.1 and not mixture.choose_precision
-    mixture = build_run(compose_config(*TINY, *puddle, "method.mixture.prior_precision=2"),
-                        tmp_path / "b").method.mixture  # fmt: skip
-    assert mixture.prior_precision == 2.0 and not mixture.choose_precision
-    for i, extra in enumerate((("env=navigation/puddle", "env.prior_precision=null"),
-                               ("env=navigation/goal",), ("env=navigation/both",))):  # fmt: skip
-        r = build_run(compose_config(*TINY, "method=llirl", *extra), tmp_path / f"c{i}")
-        assert r.method.mixture.choose_precision, extra
+def test_fit_to_env_by_hand():
+    """The rules of :func:`fit_to_env` on envs that say each thing (and one that says nothing)."""
+    import math
+
+    from llirl.envs.traits import TaskTraits
+    from llirl.methods.env_fit import EnvFit, fit_to_env
+
+    class Bare:  # a stock env: no traits, no reward input, no explorer
+        pass
+
+    class Local:
+        task_traits = TaskTraits("dynamics", local=True)
+
+        def exploration_policy(self, generator=None):
+            return None
+
+    class LocalNoExplorer:
+        task_traits = TaskTraits("dynamics", local=True)
+
+    class Velocity:
+        task_traits = TaskTraits("reward")
+        reward_input_dim = 1
+
+    assert fit_to_env(Bare()) == EnvFit("g1", "uniform", 1, 4.0, None)
+    assert fit_to_env(Local()) == EnvFit("g2", "env", 1, math.inf, 0.1)
+    assert fit_to_env(LocalNoExplorer()) == EnvFit("g2", "uniform", 1, math.inf, 0.1)
+    assert fit_to_env(Velocity()) == EnvFit("gr", "uniform", 3, 4.0, None)
+    with pytest.raises(ValueError, match="changes must be one of"):
+        TaskTraits("goal")  # type: ignore[arg-type]
+
+    class Wrong:
+        task_traits = "dynamics"
+
+    with pytest.raises(TypeError, match=r"Wrong\.task_traits must be a TaskTraits"):
+        fit_to_env(Wrong())
 
 
 def test_a_copied_policy_brings_its_optimiser_state():

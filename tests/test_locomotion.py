@@ -225,8 +225,7 @@ def test_locomotion_defaults_and_overrides_compose():
     assert cfg.learner.name == "ppo" and cfg.learner.epochs == 5
     assert cfg.learner.loss.clip_epsilon == 0.2 and cfg.learner.optimizer.lr == 1e-3
     assert cfg.learner.max_grad_norm == 1.0
-    assert cfg.learner.advantage.lmbda == 1.0 and cfg.env.model == "gr"
-    assert cfg.env.explore_episodes == 3 and cfg.method.explore_episodes is None
+    assert cfg.learner.advantage.lmbda == 1.0 and "model" not in cfg.env
     assert compose_config("env=locomotion/ant_vel", "learner=reinforce").learner.name == "reinforce"
     assert compose_config().learner.name == "reinforce"
 

@@ -276,3 +276,57 @@ def test_nan_loss_stops_with_the_quantity_period_and_iteration(tmp_path):
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["status"] == "failed" and "train/loss" in summary["error"]
     assert load_checkpoint(tmp_path)["progress"]["periods_done"] == 1  # the last good period
+
+
+def _old_form(cfg, **env_values):
+    """``cfg`` as a run saved before LLIRL's env-dependent settings moved would have it: the
+    env config's values under ``env.<key>``, the method's ``null`` (the env config's)."""
+    from omegaconf import OmegaConf
+
+    saved = OmegaConf.create(OmegaConf.to_container(cfg))
+    for key in ("model", "explore_episodes", "explore"):
+        if key in saved.method:
+            saved.method[key] = None
+    for key in ("noise_dof", "prior_precision"):
+        if key in saved.method.get("mixture", {}):
+            saved.method.mixture[key] = None
+    for key, value in env_values.items():
+        saved.env[key] = value
+    return saved
+
+
+@pytest.mark.parametrize(
+    ("env", "shipped"),
+    [
+        ("navigation/goal", {"model": "g1", "explore_episodes": 1}),
+        ("navigation/puddle", {"model": "g2", "explore_episodes": 1, "explore": "env",
+                               "noise_dof": float("inf"), "prior_precision": 0.1}),
+        ("locomotion/hopper_vel", {"model": "gr", "explore_episodes": 3}),
+    ],
+)  # fmt: skip
+def test_a_run_saved_with_the_env_configs_llirl_settings_resumes_under_auto(env, shipped):
+    """A config saved when the env config held ``model``, ``explore_episodes``, ``explore``,
+    ``noise_dof`` and ``prior_precision`` (the method's ``null`` taking them) resumes under
+    today's ``auto``; one that overrode the env's value is refused under ``auto`` and resumes
+    with the value given to the method, naming the key."""
+    from llirl.config import differing_keys
+
+    current = compose_config(*RUN, "method=llirl", f"env={env}")
+    unsaid = {"explore": None, "noise_dof": None, "prior_precision": None}
+    assert differing_keys(_old_form(current, **{**unsaid, **shipped}), current) == {}
+    overridden = _old_form(current, **{**unsaid, **shipped, "model": "g3"})
+    assert differing_keys(overridden, current) == {"method.model": ("g3", "auto")}
+    current.method.model = "g3"
+    assert differing_keys(overridden, current) == {}
+    ca = compose_config(*RUN, "method=ca", f"env={env}")
+    assert differing_keys(_old_form(ca, **{**unsaid, **shipped}), ca) == {}
+
+
+def test_an_env_key_that_moved_to_the_method_is_refused_with_its_new_key(tmp_path):
+    from llirl.config import check_group_choices
+    from llirl.errors import ConfigError
+
+    for old, new in (("env.model", "method.model"),
+                     ("env.noise_dof", "method.mixture.noise_dof")):  # fmt: skip
+        with pytest.raises(ConfigError, match=f"{old}: is LLIRL's setting now .*: {new}=g2"):
+            check_group_choices([f"{old}=g2"], ROOT / "conf")

@@ -5,13 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from omegaconf import OmegaConf
 
 from llirl.collectors.episodes import EpisodeCollector
 from llirl.envs.navigation import NavigationEnv
 from llirl.policies import UniformPolicy, WaypointExplorer
 from llirl.policies.exploration import ExplorationPolicy
-from tests.conftest import CONF, compose_config
+from tests.conftest import compose_config
 
 
 def _explorer(seed: int = 0, **kwargs) -> WaypointExplorer:
@@ -92,21 +91,22 @@ def test_bad_settings_are_refused(args, match):
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_type_ii_layouts_recurring_are_found_with_the_envs_explorer_and_the_defaults(seed):
-    """Type II's env config: its own explorer (``explore: env``), Gaussian noise, its prior
-    precision, the default evidence. Three puddle layouts from the paper's distribution
+    """Type II's ``auto`` settings: its own explorer (``explore: env``), Gaussian noise, its
+    prior precision, the default evidence. Three puddle layouts from the paper's distribution
     recurring over 12 periods, one batch of 16 episodes a period: the layouts are the
     clusters."""
     from sklearn.metrics import adjusted_rand_score
 
+    from llirl.methods.env_fit import fit_to_env
     from llirl.mixture import EnvModelMixture, build_windows
 
     env = NavigationEnv("puddle", batch_size=16)
     layouts = env.task_sampler().sample(3, generator=torch.Generator().manual_seed(100 + seed))
     truth = [0, 1, 2, 1, 0, 2, 1, 0, 2, 0, 1, 2]
     explorer = EpisodeCollector(env, env.exploration_policy(torch.Generator().manual_seed(seed)))
-    config = OmegaConf.load(CONF / "env" / "navigation" / "puddle.yaml")
-    mixture = EnvModelMixture(4, 2, noise_dof=float(config.noise_dof),
-                              prior_precision=float(config.prior_precision),
+    fit = fit_to_env(env)
+    assert fit.explore == "env" and fit.model == "g2"
+    mixture = EnvModelMixture(4, 2, noise_dof=fit.noise_dof, prior_precision=fit.prior_precision,
                               generator=torch.Generator().manual_seed(seed))  # fmt: skip
     found = []
     for k in truth:

@@ -15,13 +15,16 @@ likelihood: ess               # ess: in effective samples (the log predictive ov
                               # over episodes; sum: log of eq. 11's product; mean: per-sample mean x temperature
 temperature: 1.0              # scale of the mean log-likelihood (likelihood=mean only)
 hard_counts: false            # CRP table sizes: false sums posteriors (eq. 14), true counts assignments
-model: null                   # environment model g1|g2|g3|gr; null: the env config's (env.model)
+model: auto                   # environment model g1|g2|g3|gr; auto: what the env's tasks change (g1 the
+                              # reward, gr through its published input, g2 the dynamics, g3 both)
 state_change: true            # g2/g3 predict the change of state s' - s (false: the next state s', the paper)
-explore_episodes: null        # uniform-policy batches of m episodes per period, for inference only;
-                              # null: the env config's (env.explore_episodes: 1 navigation, 3 locomotion)
-explore: null                 # exploration's behaviour policy: uniform (the paper) | policy (the last
-                              # trained) | mixed (half the episodes each) | frozen (a fixed snapshot);
-                              # null: the env config's (env.explore: uniform unless it says otherwise)
+explore_episodes: auto        # exploration batches of m episodes per period, for inference only;
+                              # auto: 3 on an env that publishes its reward's input (locomotion), else 1
+explore: auto                 # exploration's behaviour policy: uniform (the paper) | env (the env's own
+                              # explorer) | policy (the last trained) | mixed (half the episodes each) |
+                              # frozen (a fixed snapshot); auto: env where the tasks differ in a few places
+                              # of the dynamics alone (Type II), else uniform
+# auto: LLIRL decides from what the env says of itself (llirl/methods/env_fit.py)
 new_policy_init: from_best    # a new cluster's policy: from_best | from_last | random
 start: compare                # cluster: start each period from the cluster's policy (the paper);
                               # compare: one batch with it and one with the last-trained policy, start from the better

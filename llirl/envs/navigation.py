@@ -24,6 +24,7 @@ from llirl.envs.tasks import (
     PuddleTaskSampler,
     TaskSampler,
 )
+from llirl.envs.traits import TaskTraits
 from llirl.policies.waypoints import WaypointExplorer
 
 Variant = Literal["goal", "puddle", "both"]
@@ -35,6 +36,12 @@ MAX_SPEED = 0.1
 
 #: Per variant: start position, task width, fixed goal (or None when the task holds it),
 #: whether the task holds puddles, and the penalty of a blocked step.
+#: What each variant's tasks change (see :class:`~llirl.envs.traits.TaskTraits`).
+_TRAITS: dict[str, TaskTraits] = {
+    "goal": TaskTraits("reward"),
+    "puddle": TaskTraits("dynamics", local=True),
+    "both": TaskTraits("both", local=True),
+}
 _VARIANTS: dict[str, dict] = {
     "goal": {"start": (0.0, 0.0), "task_dim": 2, "goal": None, "puddles": False, "penalty": 0.0},
     "puddle": {
@@ -124,6 +131,13 @@ class NavigationEnv(BatchedTaskEnv):
 
     obs_dim = 2
     act_dim = 2
+
+    @property
+    def task_traits(self) -> TaskTraits:
+        """Type I's goals change the reward everywhere; Type II's puddles change the motion
+        where they lie, which uniform actions from the start reach on 0.1-2% of their steps;
+        Type III changes both."""
+        return _TRAITS[self.variant]
 
     def __init__(
         self,

@@ -15,6 +15,7 @@ import torch
 
 from llirl.envs.batched import BatchedTaskEnv
 from llirl.envs.tasks import TaskSampler, UniformTaskSampler
+from llirl.envs.traits import TaskTraits
 
 
 def check_velocity_range(velocity_range: tuple[float, float] | list[float]) -> tuple[float, float]:
@@ -45,6 +46,8 @@ class VelocityTaskEnv(BatchedTaskEnv):
     task_dim = 1
     #: The reward is ``alive - c |v_x - v_goal|``: ``v_x`` is what it depends on.
     reward_input_dim = 1
+    #: A target velocity changes the reward, for every state.
+    task_traits = TaskTraits("reward")
 
     def __init__(
         self,

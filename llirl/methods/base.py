@@ -42,17 +42,6 @@ class RunInfo:
         episodes: ``m``, episodes per iteration.
         gamma: the learner's discount.
         max_grad_norm: the learner's gradient-norm clip, ``None`` for none.
-        env_model: the environment-model form the env config names (``g1``/``g2``/``g3``).
-        explore_episodes: the env config's exploration batches per period.
-        explore: the env config's behaviour policy for LLIRL's exploration.
-        noise_dof: the env config's Student-t degrees of freedom for the environment models'
-            noise (``inf``: Gaussian). A family whose tasks differ by small amounts on few steps
-            (navigation Type II) sets Gaussian noise, so that those steps are not discounted as
-            outliers, and explores with the trained policy, which goes where the tasks differ.
-        prior_precision: the env config's prior precision of the environment models' weights;
-            ``None``: chosen on the first period's data. Type II fixes it: where the first
-            period's puddles lie off the explorer's paths, its smooth data choose a prior so
-            weak that the models of the next layouts explain their puddles as noise.
         settings: the env, learner and policy settings as plain containers (for cache keys).
     """
 
@@ -60,11 +49,6 @@ class RunInfo:
     episodes: int
     gamma: float = 0.99
     max_grad_norm: float | None = None
-    env_model: str = "g1"
-    explore_episodes: int = 1
-    explore: str = "uniform"
-    noise_dof: float = 4.0
-    prior_precision: float | None = None
     settings: dict[str, Any] = field(default_factory=dict)
 
 

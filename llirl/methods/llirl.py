@@ -11,7 +11,6 @@ clusters.
 from __future__ import annotations
 
 import functools
-import inspect
 from collections.abc import Callable, Sequence
 from typing import Any, cast
 
@@ -20,6 +19,7 @@ from torchrl.envs import EnvBase, TransformedEnv
 from torchrl.trainers import TrainerHookBase
 
 from llirl.choices import (
+    AUTO,
     EXPLORE_MODES,
     ExploreMode,
     LikelihoodMode,
@@ -29,7 +29,8 @@ from llirl.choices import (
 )
 from llirl.collectors.episodes import EpisodeCollector
 from llirl.errors import ConfigError
-from llirl.methods.base import LifelongMethod, RunContext, RunInfo
+from llirl.methods.base import LifelongMethod, RunContext
+from llirl.methods.env_fit import EnvFit, fill_auto, fit_to_env, resolve
 from llirl.methods.library import PolicyLibrary, as_names, check_entries
 from llirl.methods.llirl_hooks import ClusterInferenceHook, NewPolicyInit, PolicyWriteBackHook
 from llirl.methods.start_rule import PolicyComparison, StartRule
@@ -47,7 +48,9 @@ from llirl.storage import from_json_tensor, json_tensor
 #: The mixture families by name (``LLIRL(mixture=...)``); the config builds its own from the
 #: ``method/mixture`` group (``conf/method/mixture/<name>.yaml``).
 MIXTURE_FAMILIES: dict[str, Callable[..., MixtureBase]] = {
-    "conjugate": EnvModelMixture,
+    "conjugate": functools.partial(
+        cast(Callable[..., MixtureBase], EnvModelMixture), noise_dof=AUTO, prior_precision=AUTO
+    ),
     "mlp": MLPEnvMixture,
 }
 #: A family: a mixture class, or a partial of one holding its own settings.
@@ -64,23 +67,6 @@ def _family(mixture: str | MixtureFactory) -> MixtureFactory:
     return mixture
 
 
-#: The family settings an env config may give (``RunInfo`` fields of the same names).
-ENV_MIXTURE_SETTINGS = ("noise_dof", "prior_precision")
-
-
-def _left_to_env(factory: MixtureFactory, name: str) -> bool:
-    """Whether the family has a setting ``name`` that is left to the env config (``None``)."""
-    func = factory.func if isinstance(factory, functools.partial) else factory
-    keywords = factory.keywords if isinstance(factory, functools.partial) else {}
-    try:
-        parameter = inspect.signature(func).parameters.get(name)
-    except (TypeError, ValueError):  # a callable without a signature
-        return False
-    if parameter is None:
-        return False
-    return keywords.get(name, parameter.default) is None
-
-
 class LLIRL(LifelongMethod):
     """Lifelong incremental RL with online Bayesian inference.
 
@@ -94,25 +80,25 @@ class LLIRL(LifelongMethod):
             each with its own defaults, or a callable ``(in_dim, out_dim, *, zeta, likelihood,
             temperature, hard_counts, normalise, generator, device) -> MixtureBase``, such as
             ``functools.partial(EnvModelMixture, num_features=128)``: what the
-            ``method/mixture`` group builds from its family's keys. A family with a
-            ``noise_dof`` left at ``None`` takes the environment config's ``noise_dof``
-            (``4`` unless it says otherwise; ``inf`` is Gaussian noise), one with a
-            ``prior_precision`` left at ``None`` the env config's ``prior_precision`` (chosen
-            on the first period's data unless it says otherwise).
+            ``method/mixture`` group builds from its family's keys. A partial's keywords
+            ``noise_dof="auto"`` and ``prior_precision="auto"`` (the ``"conjugate"`` family's,
+            and the config's defaults) are decided from the env
+            (:func:`~llirl.methods.env_fit.fit_to_env`).
         zeta, likelihood, temperature, hard_counts, normalise: the settings every family shares
             (see :class:`~llirl.mixture.MixtureBase`).
         window: ``h``, consecutive steps per environment-model sample.
-        model: environment-model form (``g1``/``g2``/``g3``/``gr``); ``None`` takes the env
-            config's.
+        model: environment-model form (``g1``/``g2``/``g3``/``gr``); ``"auto"``: from what the
+            env's tasks change (:func:`~llirl.methods.env_fit.fit_to_env`, as the other
+            ``"auto"`` settings).
         state_change: ``g2`` and ``g3`` predict the change of state ``s' - s``; ``False``: the
             next state (the paper).
-        explore_episodes: exploration batches (of ``m`` episodes) per period; ``None`` takes the
-            environment config's ``explore_episodes``.
+        explore_episodes: exploration batches (of ``m`` episodes) per period; ``"auto"``: 3
+            on an env that publishes its reward's input, else 1.
         explore: the behaviour policy of the exploration: ``"uniform"`` (the paper), ``"env"``
             (the environment's own explorer, its ``exploration_policy(generator)``),
             ``"policy"`` (the policy trained last), ``"mixed"`` (half the episodes each) or
-            ``"frozen"`` (see :class:`ExplorationPolicy`); ``None`` takes the environment
-            config's ``explore`` (``"uniform"`` unless it says otherwise).
+            ``"frozen"`` (see :class:`ExplorationPolicy`); ``"auto"``: ``"env"`` where the
+            tasks differ in a few places of the dynamics alone, else ``"uniform"``.
         new_policy_init: ``"from_best"``, ``"from_last"`` or ``"random"``.
         start: ``"cluster"`` (the paper: every period starts from the chosen cluster's policy)
             or ``"compare"`` (one batch with it and one with the policy trained last; the period
@@ -145,10 +131,10 @@ class LLIRL(LifelongMethod):
         hard_counts: bool = False,
         normalise: bool = True,
         window: int = 1,
-        model: str | None = None,
+        model: str = AUTO,
         state_change: bool = True,
-        explore_episodes: int | None = None,
-        explore: ExploreMode | None = None,
+        explore_episodes: int | str = AUTO,
+        explore: ExploreMode | str = AUTO,
         new_policy_init: NewPolicyInit = "from_best",
         start: StartMode = "compare",
         start_margin: float = 1.0,
@@ -177,10 +163,11 @@ class LLIRL(LifelongMethod):
             "normalise": bool(normalise),
         }
         self.window = int(window)
-        self.model = model
+        #: the settings as given (``"auto"`` kept): :meth:`setup` resolves them for its env
+        self.requested: dict[str, Any] = {
+            "model": model, "explore_episodes": explore_episodes, "explore": explore,
+        }  # fmt: skip
         self.state_change = bool(state_change)
-        self.explore_episodes = None if explore_episodes is None else int(explore_episodes)
-        self.explore: ExploreMode | None = explore
         self.new_policy_init = new_policy_init
         self.start = start
         self.start_rule = StartRule(margin=float(start_margin))
@@ -194,23 +181,18 @@ class LLIRL(LifelongMethod):
     def setup(self, run: RunContext) -> None:
         super().setup(run)
         env = run.base_env
-        kind = self.model or run.info.env_model
-        self.kind = check_model(kind, "env.model")
-        if self.explore_episodes is None:
-            self.explore_episodes = run.info.explore_episodes
-        explore_key = "method.explore"
-        if self.explore is None:
-            self.explore = cast(ExploreMode, run.info.explore)  # refused by the explorer if bad
-            explore_key = "env.explore"
-        settings = self.family_settings(run.info)
-        seed = run.info.seed
+        fit = fit_to_env(env)
+        self.kind = check_model(resolve(self.requested["model"], fit.model), "method.model")
+        batches = resolve(self.requested["explore_episodes"], fit.explore_episodes)
+        self.explore_episodes = int(batches)
+        self.explore = cast(ExploreMode, resolve(self.requested["explore"], fit.explore))
         try:
-            width = input_dim(kind, env.obs_dim, env.act_dim, getattr(env, "reward_input_dim", 0))
+            width = input_dim(self.kind, env.obs_dim, env.act_dim,
+                              getattr(env, "reward_input_dim", 0))  # fmt: skip
         except ValueError as exc:
-            raise ConfigError("method.model" if self.model else "env.model", str(exc)) from exc
-        dims = (self.window * width, self.window * output_dim(kind, env.obs_dim))
-        models = make_generator(seed, "models")
-        self.mixture = self.family(*dims, generator=models, device=env.device, **settings)
+            raise ConfigError("method.model", str(exc)) from exc
+        dims = (self.window * width, self.window * output_dim(self.kind, env.obs_dim))
+        self.mixture = self.build_mixture(dims, fit, env.device, run.info.seed)
         self.library = PolicyLibrary(
             keep_optimizer_state=self.keep_optimizer_state,
             shared=actor_entries("shared", self.shared, run.actor),
@@ -220,7 +202,7 @@ class LLIRL(LifelongMethod):
         )
         own = None
         if self.explore == "env":
-            own = env_explorer(env, run.generators["explore"], explore_key)
+            own = env_explorer(env, run.generators["explore"], "method.explore")
         behaviour = ExplorationPolicy(
             uniform, run.actor, mode=self.explore, generator=run.generators["explore"], own=own
         )
@@ -230,7 +212,7 @@ class LLIRL(LifelongMethod):
             self.library,
             run.actor,
             explorer,
-            model=kind,
+            model=self.kind,
             window=self.window,
             explore_batches=self.explore_episodes,
             new_policy_init=self.new_policy_init,
@@ -241,7 +223,7 @@ class LLIRL(LifelongMethod):
             start_rule=self.start_rule,
             optimizer=run.optimizer,
             state=run.state,
-            generator=make_generator(seed, "library", env.device),
+            generator=make_generator(run.info.seed, "library", env.device),
             on_result=self._record,
         )
         self.write_back = PolicyWriteBackHook(self.library, run.actor, run.optimizer)
@@ -258,13 +240,17 @@ class LLIRL(LifelongMethod):
             make_env=lambda rows: run.make_env(rows, torch.Generator()),
         )
 
-    def family_settings(self, info: RunInfo) -> dict[str, Any]:
-        """The mixture's settings, with those the family leaves to the env config filled in."""
-        settings = dict(self.mixture_settings)
-        for name in ENV_MIXTURE_SETTINGS:
-            if _left_to_env(self.family, name):
-                settings[name] = getattr(info, name)
-        return settings
+    def build_mixture(
+        self, dims: tuple[int, int], fit: EnvFit, device: Any, seed: int
+    ) -> MixtureBase:
+        """The family's mixture of ``dims = (in, out)``, its ``"auto"`` settings (a partial's
+        ``noise_dof``, ``prior_precision``) taken from ``fit``."""
+        family = self.family
+        if isinstance(family, functools.partial):
+            family = functools.partial(family.func, *family.args,
+                                       **fill_auto(dict(family.keywords), fit))  # fmt: skip
+        models = make_generator(seed, "models")
+        return family(*dims, generator=models, device=device, **self.mixture_settings)
 
     def hooks(self) -> list[TrainerHookBase]:
         return [self.inference, self.write_back]
@@ -289,7 +275,7 @@ class LLIRL(LifelongMethod):
         explorer = EpisodeCollector(env, behaviour)
         x, y, episodes, _ = exploration_windows(
             explorer.rollout,
-            self.explore_episodes or 1,
+            self.explore_episodes,
             self.kind,
             self.window,
             action_bounds=bounds,

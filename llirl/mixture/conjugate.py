@@ -230,7 +230,7 @@ class EnvModelMixture(MixtureBase):
         check_settings(lengthscale=lengthscale, prior_precision=prior_precision,
                        min_sigma=min_sigma, noise_dof=noise_dof, num_features=num_features,
                        resolution=resolution, resolution_clusters=resolution_clusters,
-                       distance=distance, candidates=candidates)  # fmt: skip
+                       distance=distance, candidates=candidates, automatic=False)  # fmt: skip
         self.resolution = float(resolution)
         self.resolution_clusters = int(resolution_clusters)
         self.distance_rule: DistanceRule = distance

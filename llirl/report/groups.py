@@ -23,7 +23,7 @@ from typing import Any
 from llirl.report.paper import env_sort_key, method_sort_key
 from llirl.report.protocol import PROTOCOL_SETTINGS, Protocol, pooled_protocol, run_protocol
 from llirl.report.runs import Run
-from llirl.rundir import ADDED_SETTINGS, RESUME_FREE_KEYS, predates
+from llirl.rundir import ADDED_SETTINGS, RESUME_FREE_KEYS, moved_settings, predates
 
 log = logging.getLogger(__name__)
 
@@ -134,6 +134,7 @@ def run_settings(run: Run) -> dict[str, Any]:
     """The settings that make a run the experiment it is, as dotted keys."""
     flat: dict[str, Any] = {}
     _flatten(run.config or {}, "", flat)
+    flat = moved_settings(flat)
     for key, value in BACKFILLED_SETTINGS.items():
         if predates(flat, key):
             flat[key] = value(run)

@@ -43,18 +43,8 @@ from llirl.transforms.task_schedule import TaskSchedule
 
 #: The ``schedule`` keys that describe a generated sequence (:class:`SequenceSpec`).
 SEQUENCE_KEYS = tuple(f.name for f in dataclasses.fields(SequenceSpec))
-#: The env config's settings for the methods: (its key, the :class:`RunInfo` field, the type);
-#: a key the env config leaves out keeps :class:`RunInfo`'s default.
-_ENV_FOR_METHODS: tuple[tuple[str, str, Callable[[Any], Any]], ...] = (
-    ("model", "env_model", str),
-    ("explore_episodes", "explore_episodes", int),
-    ("explore", "explore", str),
-    ("noise_dof", "noise_dof", float),
-    ("prior_precision", "prior_precision", float),
-)
-#: Keys of an environment node that are not constructor arguments: its name and the settings
-#: for the methods.
-ENV_META_KEYS = ("name", *(key for key, _, _ in _ENV_FOR_METHODS))
+#: Keys of an environment node that are not constructor arguments: the name it is reported by.
+ENV_META_KEYS = ("name",)
 
 
 def instantiate_node(
@@ -205,11 +195,6 @@ def run_info(cfg: DictConfig) -> RunInfo:
         gamma=float(cfg.learner.get("gamma", 0.99)),
         max_grad_norm=None if max_norm is None else float(max_norm),
         settings=settings,
-        **{
-            field: cast(cfg.env[key])
-            for key, field, cast in _ENV_FOR_METHODS
-            if cfg.env.get(key) is not None
-        },
     )
 
 

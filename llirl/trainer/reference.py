@@ -27,6 +27,7 @@ from torchrl.envs import TransformedEnv
 from llirl.choices import ExploreMode
 from llirl.collectors.episodes import EpisodeCollector, episode_returns
 from llirl.errors import ConfigError
+from llirl.methods.env_fit import fit_to_env, resolve
 from llirl.methods.library import PolicyLibrary
 from llirl.methods.llirl import LLIRL, actor_entries, env_explorer
 from llirl.methods.start_rule import START_CANDIDATES, PolicyComparison, StartRule
@@ -172,17 +173,17 @@ def _build(cfg: DictConfig) -> _Pieces:
     num_periods, iterations = int(tasks.shape[0]), int(cfg.train.iterations)
     collector = EpisodeCollector(world, actor, total_batches=num_periods * iterations)
 
-    kind = check_model(method.model or info.env_model)
-    explore = method.explore or info.explore
+    fit = fit_to_env(env)  # what LLIRL's "auto" settings are on this env
+    kind = check_model(resolve(method.requested["model"], fit.model), "method.model")
+    explore = resolve(method.requested["explore"], fit.explore)
     width = input_dim(kind, env.obs_dim, env.act_dim, getattr(env, "reward_input_dim", 0))
     dims = (method.window * width, method.window * output_dim(kind, env.obs_dim))
-    mixture = method.family(*dims, generator=make_generator(seed, "models"), device=device,
-                            **method.family_settings(info))  # fmt: skip
+    mixture = method.build_mixture(dims, fit, device, seed)
     library = PolicyLibrary(keep_optimizer_state=method.keep_optimizer_state,
                             shared=actor_entries("shared", method.shared, actor))  # fmt: skip
     uniform = UniformPolicy(env.action_low, env.action_high, env.act_dim,
                             generator=gens["explore"])  # fmt: skip
-    own = env_explorer(env, gens["explore"], "env.explore") if explore == "env" else None
+    own = env_explorer(env, gens["explore"], "method.explore") if explore == "env" else None
     behaviour = ExplorationPolicy(
         uniform, actor, mode=cast(ExploreMode, explore), generator=gens["explore"], own=own
     )
@@ -198,7 +199,7 @@ def _build(cfg: DictConfig) -> _Pieces:
         params=[q for group in optimizer.param_groups for q in group["params"]],
         epochs=int(cfg.learner.get("epochs", 1)), max_norm=info.max_grad_norm,
         num_periods=num_periods, iterations=iterations, kind=kind,
-        batches=method.explore_episodes or info.explore_episodes,
+        batches=int(resolve(method.requested["explore_episodes"], fit.explore_episodes)),
         bounds=(float(env.action_low), float(env.action_high)), mixture=mixture,
         library=library, explorer=EpisodeCollector(world, behaviour), compare=compare,
         graft=actor_entries("graft", method.graft, actor), rule=method.start_rule,

@@ -11,6 +11,3 @@ horizon: 100                  # H: the time limit of an episode, in control step
 velocity_range: [0.0, 0.5]    # [low, high] of the target velocity
 alive_bonus: 1.0               # constant reward per step
 velocity_coef: 3.0             # c in alive - c |v_x - v_goal|
-model: gr                     # the environment-model form LLIRL clusters with: the reward from the step's
-                              # forward velocity, what it depends on (g1: from the state-action pair, the paper)
-explore_episodes: 3           # LLIRL's exploration batches per period (method.explore_episodes: null)

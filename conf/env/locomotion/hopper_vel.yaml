@@ -8,6 +8,3 @@ name: locomotion/hopper_vel
 robot: hopper
 horizon: 100                  # H: the time limit of an episode
 velocity_range: null          # [low, high] of the target velocity; null: [0, 1.0], the paper's
-model: gr                     # the environment-model form LLIRL clusters with: the reward from the step's
-                              # forward velocity, what it depends on (g1: from the state-action pair, the paper)
-explore_episodes: 3           # LLIRL's exploration batches per period (method.explore_episodes: null)

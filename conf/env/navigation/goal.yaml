@@ -6,5 +6,3 @@ _target_: llirl.envs.NavigationEnv
 name: navigation/goal           # the name written to summary.json
 variant: goal
 horizon: 100                  # H: the time limit of an episode
-model: g1                     # the environment-model form LLIRL clusters with
-explore_episodes: 1           # LLIRL's exploration batches per period (method.explore_episodes: null)

@@ -9,12 +9,13 @@ _partial_: true               # LLIRL builds it once the env's sizes are known
 num_features: 256             # random Fourier features on top of a constant and the inputs
 lengthscale: null             # their lengthscale, relative to a normalised input's norm;
                               # null: the first period's data choose it (largest marginal likelihood)
-prior_precision: null         # the weights' prior precision relative to the noise's; null: the env
-                              # config's (env.prior_precision), and where it has none, as above
+prior_precision: auto         # the weights' prior precision relative to the noise's; null: chosen as above;
+                              # auto: 0.1 where the tasks differ in a few places of the dynamics alone (Type II:
+                              # its first period's smooth data would choose a prior too weak), else null
 min_sigma: 0.05               # prior guess of the noise std, as a fraction of the targets' spread
-noise_dof: null               # Student-t noise with these degrees of freedom (steps no smooth model
+noise_dof: auto               # Student-t noise with these degrees of freedom (steps no smooth model
                               # fits weigh little); .inf: Gaussian noise (the exact conjugate model);
-                              # null: the env config's (env.noise_dof: 4 unless it says otherwise)
+                              # auto: .inf where the tasks differ in a few places (Types II and III), else 4
 resolution: 0.15              # environments whose models differ by less than this fraction of the targets'
                               # spread (RMS over the explored inputs, the output that differs most) are one;
                               # above it the exact evidence judges; 0: the exact evidence alone (the paper's)
