@@ -29,6 +29,8 @@ from omegaconf.errors import OmegaConfBaseException
 from tqdm.auto import tqdm
 
 from llirl.errors import ConfigError
+from llirl.rundir import MOVED_SETTINGS
+from llirl.schema import MIXTURE_SCHEMAS
 
 #: Override keys left to Hydra (its own settings and launchers).
 _HYDRA_PREFIXES = ("hydra.", "hydra/")
@@ -175,6 +177,84 @@ def check_added_keys(cfg: DictConfig, added: Sequence[Override], conf_dir: str |
             f"no such setting, so +{key}= would be saved but never read"
             f"{did_you_mean(parent_key, name, fields)} "
             f"(`python -m pipelines.lifelong --help` lists the settings)",
+        )
+
+
+#: The config groups whose option names are checked before Hydra composes (``experiment``: the
+#: presets of ``conf/experiment/``, chosen with ``+experiment=<name>``; ``method/mixture``:
+#: LLIRL's environment-model families).
+CHOICE_GROUPS = (
+    "env", "method", "method/mixture", "learner", "logger", "schedule", "experiment",
+)  # fmt: skip
+#: Folders of a group that are groups of their own, not options (``method/mixture/``).
+NESTED_GROUPS = {"method": ("mixture",)}
+#: The environment-model settings that were keys of ``method`` and are now the
+#: ``method/mixture`` group's: ``method.<old> -> (method.mixture.<new>, its family)``, read from
+#: the families' schemas (the MLPs' ``hidden`` was ``model_hidden``).
+MOVED_KEYS = {
+    ("model_hidden" if f.name == "hidden" else f.name): (f.name, family)
+    for family, schema in MIXTURE_SCHEMAS.items()
+    for f in dataclasses.fields(schema)
+    if not f.name.startswith("_")
+}
+
+
+def group_options(conf_dir: str | Path, group: str) -> list[str]:
+    """The option names of a config group: YAML files below ``conf_dir/group``, without suffix
+    (those of its nested groups left out)."""
+    root = Path(conf_dir) / group
+    nested = NESTED_GROUPS.get(group, ())
+    return sorted(
+        name
+        for name in (p.relative_to(root).with_suffix("").as_posix() for p in root.rglob("*.yaml"))
+        if name.split("/")[0] not in nested
+    )
+
+
+def check_group_choices(overrides: list[str], conf_dir: str | Path) -> None:
+    """Refuses ``group=option`` overrides that name no option, listing the valid ones, and keys
+    that moved, naming where they are now.
+
+    Hydra reports an unknown option of a nested group (``env=navigation/maze``) without the list
+    of options, so the entry points check the names first. Sweep values (``method=ca,llirl``)
+    are checked one by one; sweep functions such as ``choice(...)`` are left to Hydra. The
+    environment models' settings were ``method.<key>`` before the ``method/mixture`` group held
+    them (:data:`MOVED_KEYS`); a command line that sets one the old way is told the new key.
+
+    Raises:
+        ConfigError: an option does not exist, or a key has moved.
+    """
+    for item in overrides:
+        key, sep, value = item.lstrip("+~").partition("=")
+        if not sep:
+            continue
+        _check_moved(key, value)
+        if key not in CHOICE_GROUPS or "(" in value:
+            continue
+        valid = group_options(conf_dir, key)
+        for option in filter(None, value.split(",")):
+            if option not in valid:
+                raise ConfigError(key, f"unknown option {option!r}; valid: {', '.join(valid)}")
+
+
+def _check_moved(key: str, value: str) -> None:
+    """Refuses ``method.mixture=<family>`` and ``method.<moved key>=...``, naming the new form."""
+    if key == "method.mixture" and not value.startswith("{"):
+        raise ConfigError(
+            key, f"is a config group now: choose the family with method/mixture={value}"
+        )
+    if key in MOVED_SETTINGS:
+        new = MOVED_SETTINGS[key]
+        raise ConfigError(
+            key, f"is LLIRL's setting now (auto: decided from the env): {new}={value}"
+        )
+    head, _, name = key.partition(".")
+    if head == "method" and name in MOVED_KEYS:
+        new, family = MOVED_KEYS[name]
+        raise ConfigError(
+            key,
+            f"is a setting of the {family} environment models now: "
+            f"method/mixture={family} method.mixture.{new}={value}",
         )
 
 

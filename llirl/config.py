@@ -1,25 +1,22 @@
 """Checks on a composed run configuration, done before any work starts.
 
-Hydra already refuses unknown group options (``env=``, ``method=``) and lists the valid ones; the
-checks here cover the values inside the groups. Each failure raises
-:class:`~llirl.errors.ConfigError` naming the setting as it is typed on the command line and the
-allowed range.
+The command line's own checks (group options, keys that moved, one-line errors) are
+:mod:`llirl.commandline`'s; a resumed run's comparison with its saved settings is
+:func:`llirl.rundir.differing_settings`. The checks here cover the values inside the groups.
+Each failure raises :class:`~llirl.errors.ConfigError` naming the setting as it is typed on the
+command line and the allowed range.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
 from llirl.choices import AUTO, CHOICES, RANGES, SCHEDULE_KINDS, SCHEDULE_ORDERS
 from llirl.errors import ConfigError
-from llirl.rundir import ADDED_SETTINGS, MOVED_SETTINGS, RESUME_FREE_KEYS, moved_settings, predates
-from llirl.schema import MIXTURE_SCHEMAS
 
 #: The paper's number of periods, used when neither ``schedule.num_periods`` nor a tasks file
 #: says otherwise.
@@ -263,109 +260,3 @@ def resolve_num_periods(cfg: DictConfig, file_rows: int | None) -> int:
             f"allowed: 1..{file_rows}",
         )
     return int(requested)
-
-
-#: The config groups whose option names are checked before Hydra composes (``experiment``: the
-#: presets of ``conf/experiment/``, chosen with ``+experiment=<name>``; ``method/mixture``:
-#: LLIRL's environment-model families).
-CHOICE_GROUPS = (
-    "env", "method", "method/mixture", "learner", "logger", "schedule", "experiment",
-)  # fmt: skip
-#: Folders of a group that are groups of their own, not options (``method/mixture/``).
-NESTED_GROUPS = {"method": ("mixture",)}
-#: The environment-model settings that were keys of ``method`` and are now the
-#: ``method/mixture`` group's: ``method.<old> -> (method.mixture.<new>, its family)``, read from
-#: the families' schemas (the MLPs' ``hidden`` was ``model_hidden``).
-MOVED_KEYS = {
-    ("model_hidden" if f.name == "hidden" else f.name): (f.name, family)
-    for family, schema in MIXTURE_SCHEMAS.items()
-    for f in dataclasses.fields(schema)
-    if not f.name.startswith("_")
-}
-
-
-def group_options(conf_dir: str | Path, group: str) -> list[str]:
-    """The option names of a config group: YAML files below ``conf_dir/group``, without suffix
-    (those of its nested groups left out)."""
-    root = Path(conf_dir) / group
-    nested = NESTED_GROUPS.get(group, ())
-    return sorted(
-        name
-        for name in (p.relative_to(root).with_suffix("").as_posix() for p in root.rglob("*.yaml"))
-        if name.split("/")[0] not in nested
-    )
-
-
-def check_group_choices(overrides: list[str], conf_dir: str | Path) -> None:
-    """Refuses ``group=option`` overrides that name no option, listing the valid ones, and keys
-    that moved, naming where they are now.
-
-    Hydra reports an unknown option of a nested group (``env=navigation/maze``) without the list
-    of options, so the entry points check the names first. Sweep values (``method=ca,llirl``)
-    are checked one by one; sweep functions such as ``choice(...)`` are left to Hydra. The
-    environment models' settings were ``method.<key>`` before the ``method/mixture`` group held
-    them (:data:`MOVED_KEYS`); a command line that sets one the old way is told the new key.
-
-    Raises:
-        ConfigError: an option does not exist, or a key has moved.
-    """
-    for item in overrides:
-        key, sep, value = item.lstrip("+~").partition("=")
-        if not sep:
-            continue
-        _check_moved(key, value)
-        if key not in CHOICE_GROUPS or "(" in value:
-            continue
-        valid = group_options(conf_dir, key)
-        for option in filter(None, value.split(",")):
-            if option not in valid:
-                raise ConfigError(key, f"unknown option {option!r}; valid: {', '.join(valid)}")
-
-
-def _check_moved(key: str, value: str) -> None:
-    """Refuses ``method.mixture=<family>`` and ``method.<moved key>=...``, naming the new form."""
-    if key == "method.mixture" and not value.startswith("{"):
-        raise ConfigError(
-            key, f"is a config group now: choose the family with method/mixture={value}"
-        )
-    if key in MOVED_SETTINGS:
-        new = MOVED_SETTINGS[key]
-        raise ConfigError(
-            key, f"is LLIRL's setting now (auto: decided from the env): {new}={value}"
-        )
-    head, _, name = key.partition(".")
-    if head == "method" and name in MOVED_KEYS:
-        new, family = MOVED_KEYS[name]
-        raise ConfigError(
-            key,
-            f"is a setting of the {family} environment models now: "
-            f"method/mixture={family} method.mixture.{new}={value}",
-        )
-
-
-def differing_keys(saved: DictConfig, current: DictConfig) -> dict[str, tuple[Any, Any]]:
-    """Dotted keys whose values differ between two configurations, each with its saved and its
-    current value (a key one of them lacks: ``None``; resume-free keys left out, a key of
-    :data:`~llirl.rundir.ADDED_SETTINGS` the saved one lacks counts as its neutral value, and
-    a saved key of :data:`~llirl.rundir.MOVED_SETTINGS` is read under its new key)."""
-
-    def flat(cfg: DictConfig) -> dict[str, Any]:
-        out: dict[str, Any] = {}
-
-        def walk(node: Any, prefix: str) -> None:
-            if isinstance(node, dict):
-                for k, v in node.items():
-                    walk(v, f"{prefix}.{k}" if prefix else str(k))
-            else:
-                out[prefix] = node
-
-        walk(OmegaConf.to_container(cfg, resolve=True), "")
-        return out
-
-    a, b = moved_settings(flat(saved)), flat(current)
-    for key, neutral in ADDED_SETTINGS.items():
-        if key in b and predates(a, key):
-            a[key] = neutral
-    keys = sorted(set(a) | set(b))
-    free = [k for k in keys if k in RESUME_FREE_KEYS or k.split(".")[0] in RESUME_FREE_KEYS]
-    return {k: (a.get(k), b.get(k)) for k in keys if k not in free and a.get(k) != b.get(k)}

@@ -143,6 +143,34 @@ def predates(settings: dict[str, Any], key: str) -> bool:
     return key not in settings and any(k.startswith(parent) for k in settings)
 
 
+def flat_settings(node: Any, prefix: str = "") -> dict[str, Any]:
+    """A nested mapping of settings (a ``config.yaml`` as plain containers) as dotted keys."""
+    out: dict[str, Any] = {}
+    if isinstance(node, dict):
+        for k, v in node.items():
+            out.update(flat_settings(v, f"{prefix}.{k}" if prefix else str(k)))
+    else:
+        out[prefix] = node
+    return out
+
+
+def differing_settings(
+    saved: dict[str, Any], current: dict[str, Any]
+) -> dict[str, tuple[Any, Any]]:
+    """Dotted keys whose values differ between a run's saved settings and the current ones
+    (nested plain containers, interpolations resolved), each with its saved and its current
+    value (a key one of them lacks: ``None``). Resume-free keys are left out, a key of
+    :data:`ADDED_SETTINGS` the saved ones lack counts as its neutral value, and a saved key of
+    :data:`MOVED_SETTINGS` is read under its new key."""
+    a, b = moved_settings(flat_settings(saved)), flat_settings(current)
+    for key, neutral in ADDED_SETTINGS.items():
+        if key in b and predates(a, key):
+            a[key] = neutral
+    keys = sorted(set(a) | set(b))
+    free = [k for k in keys if k in RESUME_FREE_KEYS or k.split(".")[0] in RESUME_FREE_KEYS]
+    return {k: (a.get(k), b.get(k)) for k in keys if k not in free and a.get(k) != b.get(k)}
+
+
 #: ``summary.json``'s ``status``: only ``"complete"`` means every period is finished.
 Status = Literal["running", "complete", "incomplete", "interrupted", "failed"]
 STATUSES: tuple[str, ...] = ("running", "complete", "incomplete", "interrupted", "failed")
@@ -415,6 +443,7 @@ __all__ = [
     "LABELS_FILE",
     "LOCK_FILE",
     "LOGS_DIR",
+    "MOVED_SETTINGS",
     "REQUIRED_KEYS",
     "RESUME_FREE_KEYS",
     "RETURNS_FILE",
@@ -430,8 +459,11 @@ __all__ = [
     "checkpoint_age",
     "checkpoint_name",
     "commit",
+    "differing_settings",
     "file_mode",
+    "flat_settings",
     "hold_run_dir",
+    "moved_settings",
     "strict_json",
     "write_temp",
 ]

@@ -29,7 +29,7 @@ import sys
 import textwrap
 from pathlib import Path
 from types import FrameType
-from typing import NoReturn
+from typing import Any, NoReturn, cast
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
@@ -37,8 +37,8 @@ from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 from tqdm.auto import tqdm
 
-from llirl.commandline import normalize_overrides, precheck
-from llirl.config import check_group_choices, differing_keys, group_options, validate_run_config
+from llirl.commandline import check_group_choices, group_options, normalize_overrides, precheck
+from llirl.config import validate_run_config
 from llirl.errors import CheckpointWriteError, ConfigError, NoIntactCheckpointError, RunInterrupted
 from llirl.rundir import (
     CHECKPOINT_FILE,
@@ -48,6 +48,7 @@ from llirl.rundir import (
     SUMMARY_FILE,
     RunDirInUse,
     atomic_write_bytes,
+    differing_settings,
     hold_run_dir,
 )
 from llirl.trainer import LifelongRun, build_run
@@ -100,7 +101,8 @@ def _prepare(cfg: DictConfig, run_dir: Path) -> LifelongRun | None:
     if cfg.get("resume") and saved_path.is_file():
         saved = OmegaConf.load(saved_path)
         assert isinstance(saved, DictConfig)
-        diff = differing_keys(saved, cfg)
+        plain = [OmegaConf.to_container(c, resolve=True) for c in (saved, cfg)]
+        diff = differing_settings(*cast(list[dict[str, Any]], plain))
         if diff:
             changes = "; ".join(f"{k}: {old!r} -> {new!r}" for k, (old, new) in diff.items())
             raise ConfigError(

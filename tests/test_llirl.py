@@ -615,7 +615,7 @@ def test_llirl_takes_a_family_name_or_a_factory():
 )  # fmt: skip
 def test_the_keys_that_moved_to_the_mixture_group_are_refused_naming_the_new_ones(override, says):
     """The command line's check: the environment models' keys were ``method.<key>``."""
-    from llirl.config import check_group_choices
+    from llirl.commandline import check_group_choices
     from llirl.errors import ConfigError
     from tests.conftest import ROOT
 

@@ -12,7 +12,8 @@ import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import DictConfig, OmegaConf
 
-from llirl.config import group_options, validate_run_config
+from llirl.commandline import group_options
+from llirl.config import validate_run_config
 from llirl.methods.registry import METHODS
 from tests.conftest import CONF, ROOT
 

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from omegaconf import OmegaConf
 
 from llirl.errors import NumericalError
 from llirl.methods.registry import METHODS
@@ -231,8 +232,6 @@ def test_a_saved_config_without_a_setting_added_since_resumes_at_its_neutral_val
     config resumes under 0, and is refused under any other value, naming the key."""
     from omegaconf import OmegaConf
 
-    from llirl.config import differing_keys
-
     current = compose_config(*RUN, "method=llirl", "method.mixture.resolution_clusters=0")
     saved = OmegaConf.create(OmegaConf.to_container(current))
     del saved.method.mixture["resolution_clusters"]
@@ -245,8 +244,6 @@ def test_a_run_saved_before_the_joint_distance_resumes_under_the_fits_distance()
     """A config without ``method.mixture.distance`` was judged by the fits' distance: it resumes
     under ``fits`` and is refused under the default ``joint``, naming the key."""
     from omegaconf import OmegaConf
-
-    from llirl.config import differing_keys
 
     current = compose_config(*RUN, "method=llirl", "method.mixture.distance=fits")
     saved = OmegaConf.create(OmegaConf.to_container(current))
@@ -276,6 +273,14 @@ def test_nan_loss_stops_with_the_quantity_period_and_iteration(tmp_path):
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["status"] == "failed" and "train/loss" in summary["error"]
     assert load_checkpoint(tmp_path)["progress"]["periods_done"] == 1  # the last good period
+
+
+def differing_keys(saved, current):
+    """The resume check's differences between two composed configurations."""
+    from llirl.rundir import differing_settings
+
+    return differing_settings(OmegaConf.to_container(saved, resolve=True),
+                              OmegaConf.to_container(current, resolve=True))  # fmt: skip
 
 
 def _old_form(cfg, **env_values):
@@ -309,7 +314,6 @@ def test_a_run_saved_with_the_env_configs_llirl_settings_resumes_under_auto(env,
     ``noise_dof`` and ``prior_precision`` (the method's ``null`` taking them) resumes under
     today's ``auto``; one that overrode the env's value is refused under ``auto`` and resumes
     with the value given to the method, naming the key."""
-    from llirl.config import differing_keys
 
     current = compose_config(*RUN, "method=llirl", f"env={env}")
     unsaid = {"explore": None, "noise_dof": None, "prior_precision": None}
@@ -323,7 +327,7 @@ def test_a_run_saved_with_the_env_configs_llirl_settings_resumes_under_auto(env,
 
 
 def test_an_env_key_that_moved_to_the_method_is_refused_with_its_new_key(tmp_path):
-    from llirl.config import check_group_choices
+    from llirl.commandline import check_group_choices
     from llirl.errors import ConfigError
 
     for old, new in (("env.model", "method.model"),

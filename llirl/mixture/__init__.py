@@ -14,16 +14,15 @@ if TYPE_CHECKING:
     from llirl.mixture.crp import CRPPrior
     from llirl.mixture.loss import MixtureMStepLoss
     from llirl.mixture.mixture import InferenceResult, Mixture, MixtureBase, ScoreResult
-    from llirl.mixture.mlp import MLPEnvMixture
-    from llirl.mixture.models import EnvModel
+    from llirl.mixture.mlp import MLPEnvMixture, MLPEnvModel
     from llirl.mixture.windows import MODEL_KINDS, build_windows, output_dim
 
 _EXPORTS = {
     "CRPPrior": "llirl.mixture.crp",
-    "EnvModel": "llirl.mixture.models",
     "EnvModelMixture": "llirl.mixture.conjugate",
     "InferenceResult": "llirl.mixture.mixture",
     "MLPEnvMixture": "llirl.mixture.mlp",
+    "MLPEnvModel": "llirl.mixture.mlp",
     "MODEL_KINDS": "llirl.mixture.windows",
     "Mixture": "llirl.mixture.mixture",
     "MixtureBase": "llirl.mixture.mixture",
@@ -36,10 +35,10 @@ _EXPORTS = {
 __all__ = [
     "MODEL_KINDS",
     "CRPPrior",
-    "EnvModel",
     "EnvModelMixture",
     "InferenceResult",
     "MLPEnvMixture",
+    "MLPEnvModel",
     "Mixture",
     "MixtureBase",
     "MixtureMStepLoss",

@@ -34,7 +34,36 @@ from llirl.mixture.mixture import (
     check_batch,
     episode_sum,
 )
-from llirl.mixture.models import EnvModel
+from llirl.policies.gaussian import mlp
+
+
+class MLPEnvModel(nn.Module):
+    """One cluster's MLP environment model ``g(x)``, the ``mlp`` family's network; 2 x 200 ReLU by
+    default, as in the paper.
+
+    Args:
+        in_dim: input width, ``h * (obs_dim + act_dim)``.
+        out_dim: output width, ``h * output_dim(kind)``.
+
+    Keyword Args:
+        hidden: hidden layer sizes. Defaults to ``(200, 200)``.
+        generator: the generator of the initial weights (Xavier-uniform, zero biases).
+    """
+
+    def __init__(
+        self,
+        in_dim: int,
+        out_dim: int,
+        *,
+        hidden: Sequence[int] = (200, 200),
+        generator: torch.Generator | None = None,
+    ) -> None:
+        super().__init__()
+        self.in_dim, self.out_dim, self.hidden = int(in_dim), int(out_dim), tuple(hidden)
+        self.net = mlp(self.in_dim, self.out_dim, self.hidden, generator=generator)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x)
 
 
 class MLPEnvMixture(MixtureBase):
@@ -127,16 +156,16 @@ class MLPEnvMixture(MixtureBase):
     def num_clusters(self) -> int:
         return len(self.models)
 
-    def make_model(self) -> EnvModel:
-        model = EnvModel(self.in_dim, self.out_dim, hidden=self.hidden, generator=self.generator)
+    def make_model(self) -> MLPEnvModel:
+        model = MLPEnvModel(self.in_dim, self.out_dim, hidden=self.hidden, generator=self.generator)
         return model.to(self.device)
 
-    def candidate(self, log_likelihood: torch.Tensor) -> EnvModel:
+    def candidate(self, log_likelihood: torch.Tensor) -> MLPEnvModel:
         """The model of the potential new cluster ``L + 1``, given the existing models'
         log-likelihoods of this period's data (used by ``copy_best``)."""
         if self.candidate_init == "copy_best" and self.num_clusters:
             best = self.models[int(log_likelihood.argmax())]
-            assert isinstance(best, EnvModel)
+            assert isinstance(best, MLPEnvModel)
             return copy.deepcopy(best)
         return self.make_model()
 
@@ -145,7 +174,7 @@ class MLPEnvMixture(MixtureBase):
             return torch.optim.Adam(model.parameters(), lr=self.model_lr, fused=True)
         return torch.optim.SGD(model.parameters(), lr=self.model_lr)
 
-    def _add(self, model: EnvModel) -> None:
+    def _add(self, model: MLPEnvModel) -> None:
         self.models.append(model)
         self._optimizers.append(self._optimizer_for(model))
 
@@ -316,7 +345,7 @@ class MLPEnvMixture(MixtureBase):
 
     def _with_candidate(
         self, x: torch.Tensor, y: torch.Tensor, episodes: torch.Tensor | None
-    ) -> tuple[torch.Tensor, EnvModel, torch.Tensor]:
+    ) -> tuple[torch.Tensor, MLPEnvModel, torch.Tensor]:
         """``(per-sample log-likelihoods [L + 1, N], the candidate, the expansion test's
         log-likelihoods [L + 1])``: the candidate made (and fitted to the first episodes when
         ``candidate_fit_epochs`` > 0), the test on the held-out rest."""

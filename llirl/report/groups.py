@@ -23,7 +23,7 @@ from typing import Any
 from llirl.report.paper import env_sort_key, method_sort_key
 from llirl.report.protocol import PROTOCOL_SETTINGS, Protocol, pooled_protocol, run_protocol
 from llirl.report.runs import Run
-from llirl.rundir import ADDED_SETTINGS, RESUME_FREE_KEYS, moved_settings, predates
+from llirl.rundir import ADDED_SETTINGS, RESUME_FREE_KEYS, flat_settings, moved_settings, predates
 
 log = logging.getLogger(__name__)
 
@@ -88,14 +88,6 @@ def _ignored(key: str) -> bool:
     return any(key == k or key.startswith(k + ".") for k in IGNORED_SETTINGS)
 
 
-def _flatten(node: Any, prefix: str, out: dict[str, Any]) -> None:
-    if isinstance(node, dict):
-        for key, value in node.items():
-            _flatten(value, f"{prefix}.{key}" if prefix else str(key), out)
-    else:
-        out[prefix] = node
-
-
 def _at_most(limit: int, count: int | None, beyond: Any) -> Any:
     return limit if count is not None and count <= limit else beyond
 
@@ -132,9 +124,7 @@ BACKFILLED_SETTINGS: dict[str, Callable[[Run], Any]] = {
 
 def run_settings(run: Run) -> dict[str, Any]:
     """The settings that make a run the experiment it is, as dotted keys."""
-    flat: dict[str, Any] = {}
-    _flatten(run.config or {}, "", flat)
-    flat = moved_settings(flat)
+    flat = moved_settings(flat_settings(run.config or {}))
     for key, value in BACKFILLED_SETTINGS.items():
         if predates(flat, key):
             flat[key] = value(run)
