@@ -84,9 +84,3 @@ def fit_to_env(env: Any) -> EnvFit:
 def resolve(value: Any, chosen: Any) -> Any:
     """``chosen`` where the setting is ``auto``, else the value given."""
     return chosen if value == AUTO else value
-
-
-def fill_auto(settings: dict[str, Any], fit: EnvFit) -> dict[str, Any]:
-    """``settings`` with each ``auto`` value of a field of :class:`EnvFit` replaced by the
-    fit's (a family's ``noise_dof`` and ``prior_precision``)."""
-    return {k: getattr(fit, k) if v == AUTO and hasattr(fit, k) else v for k, v in settings.items()}
