@@ -8,6 +8,7 @@ env:
   explore_episodes: 3
   explore: null
   noise_dof: null
+  prior_precision: null
 method:
   _target_: llirl.methods.LLIRL
   name: llirl
@@ -19,6 +20,10 @@ method:
     prior_precision: null
     min_sigma: 0.05
     noise_dof: null
+    resolution: 0.15
+    resolution_clusters: 4
+    distance: joint
+    candidates: 64
   zeta: 1.0e-09
   normalise: true
   likelihood: ess
@@ -26,10 +31,12 @@ method:
   hard_counts: false
   window: 1
   model: null
+  state_change: true
   explore_episodes: null
   explore: null
   new_policy_init: from_best
   start: compare
+  start_margin: 1.0
   keep_optimizer_state: true
   shared: []
   graft:
@@ -54,7 +61,7 @@ learner:
     _target_: torch.optim.Adam
     lr: 0.001
 logger:
-  _target_: torchrl.record.loggers.CSVLogger
+  _target_: llirl.trainer.csv_logger.HeaderCSVLogger
   exp_name: logs
 seed: 0
 device: cpu
@@ -72,6 +79,7 @@ schedule:
 eval:
   every: 10
   probe: 5
+  tasks: 50
   episodes: null
 train:
   iterations: 500
@@ -85,4 +93,4 @@ checkpoint:
   keep: 2
 progress: false
 resume: false
-bench: null
+overwrite: false
