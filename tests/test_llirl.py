@@ -648,3 +648,27 @@ def test_records_of_a_checkpoint_of_the_previous_format_are_read(tmp_path):
     assert second.evaluation.records == first.evaluation.records
     reloaded = second.state_dict()["trainer"]["method"]["records"]
     assert all(torch.equal(a, b) for a, b in zip(reloaded, method["records"], strict=True))
+
+
+def test_auto_gives_every_shipped_env_what_its_config_set_before_the_settings_moved():
+    """``llirl.rundir.ENV_SETTINGS_BEFORE`` (what each shipped env config made LLIRL take, by
+    which saved runs are read as ``auto``) is what :func:`fit_to_env` gives those envs in this
+    release: the move changed no run."""
+    import dataclasses
+    import math
+
+    from llirl.envs import DMControlVelocityEnv, LocomotionEnv, NavigationEnv
+    from llirl.methods.env_fit import fit_to_env
+    from llirl.rundir import ENV_SETTINGS_BEFORE
+
+    envs = {f"navigation/{v}": NavigationEnv(v, batch_size=2) for v in ("goal", "puddle", "both")}
+    for name in ENV_SETTINGS_BEFORE:
+        if name.startswith("locomotion/"):
+            envs[name] = DMControlVelocityEnv if "/dmc_" in name else LocomotionEnv
+    assert set(envs) == set(ENV_SETTINGS_BEFORE)
+    for name, env in envs.items():
+        fit = dataclasses.asdict(fit_to_env(env))
+        before = dict(ENV_SETTINGS_BEFORE[name])
+        for key in ("noise_dof",):  # inf compares equal to inf; 4 to 4.0
+            assert math.isclose(fit.pop(key), before.pop(key)), name
+        assert fit == before, name

@@ -182,10 +182,7 @@ class LLIRL(LifelongMethod):
         super().setup(run)
         env = run.base_env
         fit = fit_to_env(env)
-        self.kind = check_model(resolve(self.requested["model"], fit.model), "method.model")
-        batches = resolve(self.requested["explore_episodes"], fit.explore_episodes)
-        self.explore_episodes = int(batches)
-        self.explore = cast(ExploreMode, resolve(self.requested["explore"], fit.explore))
+        self.kind, self.explore, self.explore_episodes = self.env_settings(fit)
         try:
             width = input_dim(self.kind, env.obs_dim, env.act_dim,
                               getattr(env, "reward_input_dim", 0))  # fmt: skip
@@ -239,6 +236,13 @@ class LLIRL(LifelongMethod):
             generator=make_generator(run.info.seed, "compare", run.base_env.device),
             make_env=lambda rows: run.make_env(rows, torch.Generator()),
         )
+
+    def env_settings(self, fit: EnvFit) -> tuple[str, ExploreMode, int]:
+        """``(model, explore, explore_episodes)`` on an env of ``fit``: the values given, each
+        ``"auto"`` replaced by the fit's."""
+        kind = check_model(resolve(self.requested["model"], fit.model), "method.model")
+        explore = cast(ExploreMode, resolve(self.requested["explore"], fit.explore))
+        return kind, explore, int(resolve(self.requested["explore_episodes"], fit.explore_episodes))
 
     def build_mixture(
         self, dims: tuple[int, int], fit: EnvFit, device: Any, seed: int

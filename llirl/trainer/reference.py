@@ -27,11 +27,11 @@ from torchrl.envs import TransformedEnv
 from llirl.choices import ExploreMode
 from llirl.collectors.episodes import EpisodeCollector, episode_returns
 from llirl.errors import ConfigError
-from llirl.methods.env_fit import fit_to_env, resolve
+from llirl.methods.env_fit import fit_to_env
 from llirl.methods.library import PolicyLibrary
 from llirl.methods.llirl import LLIRL, actor_entries, env_explorer
 from llirl.methods.start_rule import START_CANDIDATES, PolicyComparison, StartRule
-from llirl.mixture.windows import check_model, exploration_windows, input_dim, output_dim
+from llirl.mixture.windows import exploration_windows, input_dim, output_dim
 from llirl.policies.exploration import ExplorationPolicy
 from llirl.policies.gaussian import UniformPolicy
 from llirl.seeding import make_generator
@@ -174,8 +174,7 @@ def _build(cfg: DictConfig) -> _Pieces:
     collector = EpisodeCollector(world, actor, total_batches=num_periods * iterations)
 
     fit = fit_to_env(env)  # what LLIRL's "auto" settings are on this env
-    kind = check_model(resolve(method.requested["model"], fit.model), "method.model")
-    explore = resolve(method.requested["explore"], fit.explore)
+    kind, explore, batches = method.env_settings(fit)
     width = input_dim(kind, env.obs_dim, env.act_dim, getattr(env, "reward_input_dim", 0))
     dims = (method.window * width, method.window * output_dim(kind, env.obs_dim))
     mixture = method.build_mixture(dims, fit, device, seed)
@@ -199,7 +198,7 @@ def _build(cfg: DictConfig) -> _Pieces:
         params=[q for group in optimizer.param_groups for q in group["params"]],
         epochs=int(cfg.learner.get("epochs", 1)), max_norm=info.max_grad_norm,
         num_periods=num_periods, iterations=iterations, kind=kind,
-        batches=int(resolve(method.requested["explore_episodes"], fit.explore_episodes)),
+        batches=batches,
         bounds=(float(env.action_low), float(env.action_high)), mixture=mixture,
         library=library, explorer=EpisodeCollector(world, behaviour), compare=compare,
         graft=actor_entries("graft", method.graft, actor), rule=method.start_rule,
