@@ -10,7 +10,7 @@ import torch
 from sklearn.metrics import adjusted_rand_score
 
 from llirl.mixture import EnvModelMixture
-from llirl.mixture.conjugate import LENGTHSCALES, PRIOR_PRECISIONS
+from llirl.mixture.regression import LENGTHSCALES, PRIOR_PRECISIONS, posterior, sums
 
 
 def _linear_mixture(**kwargs) -> EnvModelMixture:
@@ -125,6 +125,27 @@ def test_the_work_buffers_are_not_state_and_a_loaded_mixture_goes_on_alike():
         assert a.as_dict() == b.as_dict()
     assert all(torch.equal(v, other.state_dict()[k]) for k, v in mix.state_dict().items()
                if isinstance(v, torch.Tensor))  # fmt: skip
+
+
+def test_posterior_is_the_ridge_solution_and_its_scratch_form_the_same():
+    """The posterior-mean weights solve ``(alpha I + G) m = C`` and the noise variance is
+    ``b_n / a_n`` by hand; with ``scratch`` the same numbers come out of the caller's buffer."""
+    g = torch.Generator().manual_seed(5)
+    phi = torch.randn(3, 30, 4, generator=g, dtype=torch.float64)  # three batches at once
+    y = torch.randn(3, 30, 2, generator=g, dtype=torch.float64)
+    n = torch.full((3,), 30.0, dtype=torch.float64)
+    gram, cross = phi.transpose(-1, -2) @ phi, phi.transpose(-1, -2) @ y
+    square = (y * y).sum(-2)
+    alpha, min_sigma = 0.3, 0.2
+    value, mean, variance = posterior(n, gram, cross, square, alpha, min_sigma)
+    by_hand = torch.linalg.solve(gram + alpha * torch.eye(4, dtype=torch.float64), cross)
+    assert torch.allclose(mean, by_hand, atol=1e-12)
+    b_n = min_sigma**2 + 0.5 * (square - (cross * by_hand).sum(-2))
+    assert torch.allclose(variance, b_n / (1.0 + 15.0), atol=1e-12)
+    buffer = gram.clone()
+    again = posterior(n, buffer, cross, square, alpha, min_sigma, scratch=True)
+    assert all(torch.equal(a, b) for a, b in zip(again, (value, mean, variance), strict=True))
+    assert not torch.equal(buffer, gram)  # it holds the factor now
 
 
 def test_the_first_period_chooses_the_hyperparameters_by_evidence():
@@ -338,7 +359,7 @@ def test_distance_is_the_rms_difference_of_the_fits_over_the_explored_inputs():
     x2 = 0.5 + 0.5 * torch.rand(40, 1, generator=g)  # explored elsewhere: [0.5, 1]
     y2 = 3 * x2 - 1.2 + 0.01 * torch.randn(40, 1, generator=g)
     phi2, yn2 = mix._design(x2, y2)
-    stats = mix._sums(phi2, yn2)
+    stats = sums(phi2, yn2)
     _, own_mean, _ = mix._posterior(*stats)
     line = lambda w, x: w[0, 0] + w[1, 0] * x.double()  # noqa: E731
     by_hand = [
@@ -350,7 +371,7 @@ def test_distance_is_the_rms_difference_of_the_fits_over_the_explored_inputs():
 def _joint_distance(mix: EnvModelMixture, x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
     """The mixture's joint distance of a batch from each cluster (unweighted statistics)."""
     phi, yn = mix._design(x, y)
-    stats = mix._sums(phi, yn)
+    stats = sums(phi, yn)
     _, own_mean, _ = mix._posterior(*stats)
     keep = mix._candidates(mix.fit_distance(stats[1], own_mean))
     _, joint_mean = mix._joint(stats, keep)
@@ -404,7 +425,7 @@ def test_one_environment_explored_in_two_places_is_near_by_the_joint_distance():
     for mix in (joint, fits):
         mix.infer(x1, y1)
     phi, yn = fits._design(x2, y2)
-    stats = fits._sums(phi, yn)
+    stats = sums(phi, yn)
     _, own_mean, _ = fits._posterior(*stats)
     assert float(fits.fit_distance(stats[1], own_mean)[0]) > 0.15
     assert float(_joint_distance(joint, x2, y2)[0]) < 0.05

@@ -63,8 +63,10 @@ class RunContext(Protocol):
     state: LifelongState
     generators: dict[str, torch.Generator]
     logger: Logger | None
-    run_dir: Path
     info: RunInfo
+
+    @property
+    def run_dir(self) -> Path: ...
 
     @property
     def base_env(self) -> BatchedTaskEnv: ...

@@ -10,11 +10,12 @@ from typing import TYPE_CHECKING
 from llirl._lazy import lazy_exports
 
 if TYPE_CHECKING:
-    from llirl.mixture.conjugate import EnvModelMixture, RandomFeatures
+    from llirl.mixture.conjugate import EnvModelMixture
     from llirl.mixture.crp import CRPPrior
     from llirl.mixture.loss import MixtureMStepLoss
     from llirl.mixture.mixture import InferenceResult, Mixture, MixtureBase, ScoreResult
     from llirl.mixture.mlp import MLPEnvMixture, MLPEnvModel
+    from llirl.mixture.regression import RandomFeatures
     from llirl.mixture.windows import MODEL_KINDS, build_windows, output_dim
 
 _EXPORTS = {
@@ -27,7 +28,7 @@ _EXPORTS = {
     "Mixture": "llirl.mixture.mixture",
     "MixtureBase": "llirl.mixture.mixture",
     "MixtureMStepLoss": "llirl.mixture.loss",
-    "RandomFeatures": "llirl.mixture.conjugate",
+    "RandomFeatures": "llirl.mixture.regression",
     "ScoreResult": "llirl.mixture.mixture",
     "build_windows": "llirl.mixture.windows",
     "output_dim": "llirl.mixture.windows",

@@ -41,72 +41,26 @@ import math
 from typing import Any, Literal, overload
 
 import torch
-from torch import nn
 
 from llirl.choices import DistanceRule, LikelihoodMode, check_settings
 from llirl.errors import NumericalError
 from llirl.mixture.information import integrated_time
 from llirl.mixture.mixture import MIN_POSTERIOR, InferenceResult, MixtureBase, check_batch
+from llirl.mixture.regression import (
+    LENGTHSCALES,
+    PRIOR_PRECISIONS,
+    RandomFeatures,
+    Statistics,
+    choose_hyperparameters,
+    posterior,
+    student_t_weights,
+    sums,
+)
 
-#: The candidates of the feature lengthscale and the prior precision that are not given: the pair
-#: with the largest marginal likelihood of the first period's data is kept for the run.
-LENGTHSCALES: tuple[float, ...] = (0.1, 0.2, 0.3, 0.5, 1.0, 2.0)
-PRIOR_PRECISIONS: tuple[float, ...] = (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
-#: The choice reads at most this many samples of the first period, spread over all of it.
-CHOICE_SAMPLES = 1024
-#: Reweighting steps of the Student-t noise's per-sample weights (``noise_dof``).
-ROBUST_STEPS = 3
-#: The median absolute deviation of a Gaussian times this is its standard deviation.
-MAD_TO_STD = 1.4826
 #: With a resolution: a period's coarsened evidence counts as this many samples at the
 #: resolution, so that the CRP prior (about 21 nats at zeta 1e-9) moves the line between "the
 #: same" and "new" by about 10% of the resolution.
 RESOLUTION_SAMPLES = 200.0
-
-
-class RandomFeatures(nn.Module):
-    """``phi(z) = [1, z, sqrt(2 / K) cos(z W + b)]`` with ``W ~ N(0, 1 / (l^2 d))``.
-
-    The frequencies are scaled by the input width ``d`` so that ``lengthscale`` is relative to the
-    typical norm of a normalised input, whatever its width.
-
-    Args:
-        in_dim: the input width ``d``.
-        num_features: ``K``, the number of random Fourier features (``0``: a linear model).
-        lengthscale: ``l``.
-        generator: draws the frequencies and phases.
-    """
-
-    weight: torch.Tensor
-    phase: torch.Tensor
-    lengthscale: torch.Tensor
-
-    def __init__(
-        self,
-        in_dim: int,
-        num_features: int,
-        lengthscale: float,
-        *,
-        generator: torch.Generator | None = None,
-    ) -> None:
-        super().__init__()
-        weight = torch.randn(in_dim, num_features, generator=generator, dtype=torch.float64)
-        phase = torch.rand(num_features, generator=generator, dtype=torch.float64) * 2 * math.pi
-        self.register_buffer("weight", weight / math.sqrt(in_dim))
-        self.register_buffer("phase", phase)
-        self.register_buffer("lengthscale", torch.tensor(float(lengthscale), dtype=torch.float64))
-        self.in_dim, self.num_features = int(in_dim), int(num_features)
-
-    @property
-    def out_dim(self) -> int:
-        return 1 + self.in_dim + self.num_features
-
-    def forward(self, z: torch.Tensor) -> torch.Tensor:
-        z = z.to(torch.float64)
-        ones = z.new_ones(z.shape[0], 1)
-        waves = torch.cos(z @ (self.weight / self.lengthscale) + self.phase)
-        waves = waves * math.sqrt(2.0 / max(self.num_features, 1))
-        return torch.cat([ones, z, waves], dim=-1)
 
 
 class EnvModelMixture(MixtureBase):
@@ -279,53 +233,20 @@ class EnvModelMixture(MixtureBase):
         """``(Phi, Y)``: the features of the normalised inputs and the normalised targets."""
         return self.features(self.x_norm(x)), self.y_norm(y).to(torch.float64)
 
-    def _statistics(
-        self, x: torch.Tensor, y: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    def _statistics(self, x: torch.Tensor, y: torch.Tensor) -> Statistics:
         """``(n, Phi^T Phi, Phi^T Y, diag(Y^T Y))`` of a normalised batch (unweighted)."""
-        return self._sums(*self._design(x, y))
-
-    @staticmethod
-    def _sums(
-        phi: torch.Tensor, yn: torch.Tensor, weight: torch.Tensor | None = None
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-        """The sufficient statistics, each sample's terms scaled by its precision weight."""
-        n = torch.tensor(float(phi.shape[0]), dtype=torch.float64, device=phi.device)
-        if weight is None:
-            return n, phi.T @ phi, phi.T @ yn, (yn * yn).sum(0)
-        weighted = phi * weight.unsqueeze(-1)
-        return n, weighted.T @ phi, weighted.T @ yn, (weight.unsqueeze(-1) * yn * yn).sum(0)
+        return sums(*self._design(x, y))
 
     def _robust_weights(self, phi: torch.Tensor, yn: torch.Tensor) -> torch.Tensor | None:
         """Each sample's precision weight under Student-t noise with ``noise_dof`` degrees of
-        freedom, ``None`` for Gaussian noise.
-
-        Student-t noise is a Gaussian whose precision is scaled per sample by a latent ``w``; its
-        expectation given the sample, ``(nu + D) / (nu + sum_d e_d^2 / sigma_d^2)``, is found by
-        a few reweighting steps against the period's own posterior-mean fit (EM for the
-        t-distribution). A step no smooth model of this data fits (a wall that zeroes the
-        velocity, a clipped state, a termination) gets a weight near zero, so that it neither
-        inflates the noise estimate, which would hide every real difference, nor counts as
-        evidence against a cluster. The weights are kept for the period: every cluster and the
-        new one are judged on the same weighted data, and the M-step adds the same weighted
-        statistics (``sum log w``, the one term of the marginal the weights add, is the same for
-        every cluster and left out).
-        """
+        freedom (:func:`~llirl.mixture.regression.student_t_weights`), ``None`` for Gaussian
+        noise. The weights are kept for the period: every cluster and the new one are judged on
+        the same weighted data, and the M-step adds the same weighted statistics (``sum log w``,
+        the one term of the marginal the weights add, is the same for every cluster and left
+        out)."""
         if self.noise_dof is None:
             return None
-        nu, width = self.noise_dof, yn.shape[-1]
-        eye = torch.eye(phi.shape[-1], dtype=phi.dtype, device=phi.device)
-        weight = torch.ones(phi.shape[0], dtype=phi.dtype, device=phi.device)
-        floor = (self.min_sigma * 1e-3) ** 2
-        for step in range(ROBUST_STEPS):
-            _, gram, cross, _ = self._sums(phi, yn, weight)
-            error = yn - phi @ torch.linalg.solve(gram + self.prior_precision * eye, cross)
-            if step == 0:  # a scale the outliers cannot inflate: the median absolute error
-                variance = (MAD_TO_STD * error.abs().median(0).values).pow(2)
-            else:
-                variance = (weight.unsqueeze(-1) * error.pow(2)).sum(0) / weight.sum()
-            weight = (nu + width) / (nu + (error.pow(2) / variance.clamp_min(floor)).sum(-1))
-        return weight
+        return student_t_weights(phi, yn, self.noise_dof, self.prior_precision, self.min_sigma)
 
     @overload
     def log_marginal(
@@ -352,14 +273,10 @@ class EnvModelMixture(MixtureBase):
         *,
         with_noise: bool = False,
     ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
-        """The log marginal likelihood of data with these statistics, summed over outputs,
-        batched over leading dimensions (``n [...]``, ``gram [..., F, F]``, ...).
-
-        For each output: ``-n/2 log 2 pi + F/2 log alpha - 1/2 log|Lambda| + a0 log b0
-        - a_n log b_n + lgamma(a_n) - lgamma(a0)`` with ``Lambda = alpha I + Phi^T Phi``,
-        ``a_n = a0 + n / 2`` and ``b_n = b0 + (y^T y - y^T Phi Lambda^-1 Phi^T y) / 2``.
-        With ``with_noise``, also the posterior-mean noise std ``sqrt(b_n / a_n)`` averaged over
-        outputs.
+        """The log marginal likelihood of data with these statistics under this mixture's
+        prior (:func:`~llirl.mixture.regression.evidence`), summed over outputs, batched over
+        leading dimensions (``n [...]``, ``gram [..., F, F]``, ...). With ``with_noise``, also
+        the posterior-mean noise std ``sqrt(b_n / a_n)`` averaged over outputs.
         """
         evidence, _, variance = self._posterior(n, gram, cross, square)
         if with_noise:
@@ -375,52 +292,9 @@ class EnvModelMixture(MixtureBase):
         *,
         scratch: bool = False,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """``(log marginal [...], posterior-mean weights [..., F, D], posterior-mean noise
-        variance b_n / a_n [..., D])`` of statistics batched over leading dimensions, from one
-        Cholesky factorisation each. With ``scratch``, ``gram`` is a temporary of the caller's
-        and is overwritten by its factor (the joint statistics of every cluster are tens of MB:
-        one buffer instead of three)."""
-        f = gram.shape[-1]
-        alpha = self.prior_precision
-        if scratch:
-            gram.diagonal(dim1=-2, dim2=-1).add_(alpha)
-            info = torch.empty(gram.shape[:-2], dtype=torch.int32, device=gram.device)
-            chol, info = torch.linalg.cholesky_ex(gram, out=(gram, info))
-        else:
-            eye = torch.eye(f, dtype=gram.dtype, device=gram.device)
-            chol, info = torch.linalg.cholesky_ex(gram + alpha * eye)
-        if bool((info != 0).any()):
-            raise NumericalError("environment-model precision (not positive definite)")
-        mean = torch.cholesky_solve(cross, chol)
-        logdet = 2 * torch.log(torch.diagonal(chol, dim1=-2, dim2=-1)).sum(-1)
-        fit = (cross * mean).sum(-2)
-        evidence, b_n, a_n = self._evidence(n, logdet, fit, square, f, torch.as_tensor(alpha))
-        return evidence, mean, b_n / a_n.unsqueeze(-1)
-
-    def _evidence(
-        self,
-        n: torch.Tensor,
-        logdet: torch.Tensor,
-        fit: torch.Tensor,
-        square: torch.Tensor,
-        f: int,
-        alpha: torch.Tensor,
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """``(log marginal summed over outputs, b_n, a_n)`` from ``log|Lambda|`` ``[...]`` and
-        the fit term ``y^T Phi Lambda^-1 Phi^T y`` ``[..., D]`` (see :meth:`log_marginal`)."""
-        a0, b0 = 1.0, self.min_sigma**2
-        b_n = (b0 + 0.5 * (square - fit)).clamp_min(b0 * 1e-6)
-        a_n = a0 + 0.5 * n
-        per_output = (
-            -0.5 * n.unsqueeze(-1) * math.log(2 * math.pi)
-            + 0.5 * f * torch.log(alpha).to(logdet).unsqueeze(-1)
-            - 0.5 * logdet.unsqueeze(-1)
-            + a0 * math.log(b0)
-            - a_n.unsqueeze(-1) * torch.log(b_n)
-            + torch.lgamma(a_n).unsqueeze(-1)
-            - math.lgamma(a0)
-        )
-        return per_output.sum(-1), b_n, a_n
+        """:func:`~llirl.mixture.regression.posterior` under this mixture's prior."""
+        return posterior(n, gram, cross, square, self.prior_precision, self.min_sigma,
+                         scratch=scratch)  # fmt: skip
 
     def _candidates(self, screen: torch.Tensor | None) -> slice | torch.Tensor:
         """The clusters whose joint statistics are factored this period: all of them, or past
@@ -647,7 +521,7 @@ class EnvModelMixture(MixtureBase):
         x, y, episodes = check_batch(x, y, episodes, self.in_dim, self.out_dim, self.device)
         phi, yn = self._design(x, y)
         weight = self._robust_weights(phi, yn)
-        stats = self._sums(phi, yn, weight)
+        stats = sums(phi, yn, weight)
         log_lik, _, _ = self._judge(stats, phi, yn, episodes, weight)
         return log_lik[: self.num_clusters]
 
@@ -657,44 +531,17 @@ class EnvModelMixture(MixtureBase):
 
     def _choose_hyperparameters(self, x: torch.Tensor, y: torch.Tensor) -> None:
         """Empirical Bayes on the first period: the lengthscale and prior precision that were
-        not given are set to the grid values of the largest marginal likelihood.
-
-        One batched Cholesky factorisation per lengthscale serves every precision (``alpha I +
-        Phi^T Phi`` for each ``alpha`` at once: half the time of one eigendecomposition, which
-        would serve them too).
-        """
+        not given are set to the grid values of the largest marginal likelihood
+        (:func:`~llirl.mixture.regression.choose_hyperparameters`)."""
         if not (self.choose_lengthscale or self.choose_precision):
             return
         lengthscales = (
             LENGTHSCALES if self.choose_lengthscale else (float(self.features.lengthscale),)
         )
-        precisions = torch.tensor(
-            PRIOR_PRECISIONS if self.choose_precision else (self.prior_precision,),
-            dtype=torch.float64,
-        )
-        if x.shape[0] > CHOICE_SAMPLES:
-            rows = torch.linspace(0, x.shape[0] - 1, CHOICE_SAMPLES, device=x.device).long()
-            x, y = x[rows], y[rows]
-        best = (-math.inf, lengthscales[0], float(precisions[0]))
-        for lengthscale in lengthscales:
-            self.features.lengthscale.fill_(lengthscale)
-            n, gram, cross, square = self._statistics(x, y)
-            f = gram.shape[-1]
-            shifted = gram.expand(len(precisions), f, f).clone()
-            shifted.diagonal(dim1=-2, dim2=-1).add_(precisions.to(gram).unsqueeze(-1))
-            chol, info = torch.linalg.cholesky_ex(shifted)  # [A, F, F]
-            solved = torch.linalg.solve_triangular(chol, cross.expand(len(precisions), -1, -1),
-                                                   upper=False)  # fmt: skip
-            fit = solved.pow(2).sum(-2)  # [A, D]: C^T (alpha I + G)^-1 C
-            logdet = 2 * torch.log(torch.diagonal(chol, dim1=-2, dim2=-1)).sum(-1)  # [A]
-            values, _, _ = self._evidence(n.expand(len(precisions)), logdet, fit, square, f,
-                                          precisions)  # fmt: skip
-            values = torch.where(info == 0, values, -math.inf)
-            i = int(values.argmax())
-            if float(values[i]) > best[0]:
-                best = (float(values[i]), lengthscale, float(precisions[i]))
-        self.features.lengthscale.fill_(best[1])
-        self.prior_precision = best[2]
+        precisions = PRIOR_PRECISIONS if self.choose_precision else (self.prior_precision,)
+        zn, yn = self.x_norm(x), self.y_norm(y).to(torch.float64)
+        _, self.prior_precision = choose_hyperparameters(self.features, zn, yn, lengthscales,
+                                                         precisions, self.min_sigma)  # fmt: skip
 
     # -------------------------------------------------------------------------- inference
     @torch.no_grad()
@@ -722,7 +569,7 @@ class EnvModelMixture(MixtureBase):
             self._choose_hyperparameters(x, y)
         phi, yn = self._design(x, y)
         weight = self._robust_weights(phi, yn)
-        stats = self._sums(phi, yn, weight)
+        stats = sums(phi, yn, weight)
         old = self.num_clusters
         log_prior = self.prior.log_prior()
         log_lik, times, distance = self._judge(stats, phi, yn, episodes, weight)
@@ -767,7 +614,7 @@ class EnvModelMixture(MixtureBase):
             raise ValueError(f"cluster must be in [0, {self.num_clusters}), got {cluster}")
         x, y, _ = check_batch(x, y, None, self.in_dim, self.out_dim, self.device)
         phi, yn = self._design(x, y)
-        stats = self._sums(phi, yn, self._robust_weights(phi, yn))
+        stats = sums(phi, yn, self._robust_weights(phi, yn))
         posterior = self.count.new_zeros(self.num_clusters)
         posterior[cluster] = 1.0
         self._m_step(stats, posterior)
@@ -843,4 +690,4 @@ class EnvModelMixture(MixtureBase):
         self.prior_precision = float(state["prior_precision"])
 
 
-__all__ = ["EnvModelMixture", "RandomFeatures"]
+__all__ = ["EnvModelMixture"]

@@ -39,6 +39,7 @@ from llirl.policies.gaussian import GaussianMLPActor
 from llirl.seeding import make_generator, seed_everything
 from llirl.trainer.checkpoint import DEFAULT_KEEP
 from llirl.trainer.lifelong import LifelongRun, RunFactories, RunPersister
+from llirl.trainer.store import RunStore
 from llirl.transforms.task_schedule import TaskSchedule
 
 #: The ``schedule`` keys that describe a generated sequence (:class:`SequenceSpec`).
@@ -300,13 +301,13 @@ def build_run(cfg: DictConfig, run_dir: str | Path) -> LifelongRun:
         optimizer=p.make_optimizer,
         trainer=make_trainer,
     )
+    checkpoint_keep = int(OmegaConf.select(cfg, "checkpoint.keep", default=DEFAULT_KEEP))
     run = LifelongRun(
-        cfg=cfg, run_dir=run_dir, env=tenv, schedule=p.schedule, actor=p.actor, loss=p.loss,
-        optimizer=p.optimizer, collector=collector, trainer=trainer, state=state,
-        method=p.method, logger=logger, generators=p.generators, env_name=str(cfg.env.name),
-        info=p.info, recorder=IterationRecorder(state, logger), factories=factories,
-        labels=p.labels,
-        checkpoint_keep=int(OmegaConf.select(cfg, "checkpoint.keep", default=DEFAULT_KEEP)),
+        cfg=cfg, store=RunStore(run_dir, keep=checkpoint_keep), env=tenv, schedule=p.schedule,
+        actor=p.actor, loss=p.loss, optimizer=p.optimizer, collector=collector, trainer=trainer,
+        state=state, method=p.method, logger=logger, generators=p.generators,
+        env_name=str(cfg.env.name), info=p.info, recorder=IterationRecorder(state, logger),
+        factories=factories, labels=p.labels,
     )  # fmt: skip
     register_period_protocol(run)
     return run

@@ -13,8 +13,8 @@ what it keeps and the run files are rewritten. The periods come from
 The period protocol, in one place: at every period boundary the clock calls its listeners by
 phase, ``record`` (the :class:`~llirl.periods.IterationRecorder` writes the period's last row),
 ``method`` (the method and its hooks choose or write back policies), ``persist``
-(:class:`RunPersister` checks the policy, writes the checkpoint and the run files). Each is
-registered once, when the run is built.
+(:class:`RunPersister` checks the policy, writes the checkpoint and the
+run files). Each is registered once, when the run is built.
 """
 
 from __future__ import annotations
@@ -30,30 +30,21 @@ from typing import Any
 
 import torch
 from omegaconf import DictConfig
-from tensordict import TensorDictBase
 from torchrl.envs import TransformedEnv
 from torchrl.record.loggers import Logger
 from torchrl.trainers import Trainer
 
 from llirl.collectors.episodes import EpisodeCollector
-from llirl.collectors.layout import MASK_KEY, as_episodes
 from llirl.envs.batched import BatchedTaskEnv
-from llirl.errors import CheckpointWriteError, NumericalError, RunInterrupted
+from llirl.errors import NumericalError, RunInterrupted
 from llirl.methods.base import LifelongMethod, RunInfo
 from llirl.periods.hooks import IterationRecorder
 from llirl.periods.state import LifelongState
-from llirl.rundir import CHECKPOINT_FILE, Status, Summary, hold_run_dir
+from llirl.rundir import Status, Summary
 from llirl.seeding import global_rng_state, set_global_rng_state
-from llirl.trainer.checkpoint import (
-    DEFAULT_KEEP,
-    clear_run_dir,
-    find_checkpoint,
-    rewind_logs,
-    save_checkpoint,
-    set_aside,
-)
-from llirl.trainer.packs import PackWriter
-from llirl.trainer.results import return_metrics, write_returns, write_summary, write_tasks
+from llirl.trainer.pretraining import pretrain
+from llirl.trainer.results import return_metrics
+from llirl.trainer.store import RunStore
 from llirl.transforms.task_schedule import TaskSchedule
 
 log = logging.getLogger(__name__)
@@ -108,7 +99,8 @@ class LifelongRun:
     """
 
     cfg: DictConfig
-    run_dir: Path
+    #: The run directory: its lock, checkpoints and run files.
+    store: RunStore
     env: TransformedEnv
     schedule: TaskSchedule
     actor: Any
@@ -129,20 +121,23 @@ class LifelongRun:
     #: The periodic evaluation (``eval.every > 0``), an ``EvaluationHook``.
     evaluation: Any = None
     wall_time_s: float = 0.0
-    #: The command that resumes this run, written into unfinished summaries.
-    resume_command: str | None = None
-    #: Checkpoints kept (``checkpoint.keep``): the newest and the ``keep - 1`` before it.
-    checkpoint_keep: int = DEFAULT_KEEP
     #: Called with ``(done, total)`` after each pre-training iteration (a progress bar).
     on_pretrain: Callable[[int, int], None] | None = None
     _stop_requested: bool = False
     _started_at: float = field(default=0.0, repr=False)
-    #: Whether ``run_dir`` holds this run's state only (:meth:`resume` or :meth:`start_over`
-    #: ran); :meth:`train` starts over first otherwise.
-    _dir_ready: bool = field(default=False, repr=False)
-    #: Writes the checkpoints' chunks (:mod:`llirl.trainer.packs`); a new one after a resume or
-    #: a start over, which begins a new pack.
-    _packs: PackWriter | None = field(default=None, repr=False)
+
+    @property
+    def run_dir(self) -> Path:
+        return self.store.path
+
+    @property
+    def resume_command(self) -> str | None:
+        """The command that resumes this run, written into unfinished summaries."""
+        return self.store.resume_command
+
+    @resume_command.setter
+    def resume_command(self, command: str | None) -> None:
+        self.store.resume_command = command
 
     @property
     def base_env(self) -> BatchedTaskEnv:
@@ -160,34 +155,11 @@ class LifelongRun:
     def train_policy(
         self, collector: EpisodeCollector, optimizer: torch.optim.Optimizer, iterations: int
     ) -> int:
-        """Pre-training: ``iterations`` batches through a torchrl ``Trainer`` with the run's
-        learner, as in the lifelong loop but without periods; returns the env steps taken."""
-        collector.total_batches = int(iterations)
-        collector.total_frames = int(iterations) * collector.frames_per_batch
-        trainer = self.factories.trainer(collector, optimizer)
-        steps, iteration = [0], [0]
-        every = max(1, int(iterations) // 10)
-
-        def count(batch: TensorDictBase) -> None:
-            steps[0] += int(as_episodes(batch).get(MASK_KEY).sum())
-            iteration[0] += 1
-            self.pretraining_progress(iteration[0], int(iterations))
-            if iteration[0] % every == 0 or iteration[0] == iterations:
-                log.info("pre-training: %d of %d iterations done, %d env steps", iteration[0],
-                         iterations, steps[0])  # fmt: skip
-
-        def check(optim_steps: int, average_losses: TensorDictBase | None) -> None:
-            if average_losses is None:
-                return
-            loss = sum(v for k, v in average_losses.items() if str(k).startswith("loss"))
-            if isinstance(loss, torch.Tensor) and not bool(torch.isfinite(loss).all()):
-                raise NumericalError("pre-training loss", iteration=iteration[0])
-
-        trainer.register_op("pre_steps_log", count)
-        trainer.register_op("post_optim_complete_log", check)
-        trainer.register_op("post_steps", self.stop_if_asked)  # SIGINT stops pre-training too
-        trainer.train()
-        return steps[0]
+        """Pre-training (:func:`~llirl.trainer.pretraining.pretrain`): ``iterations`` batches
+        through a torchrl ``Trainer`` with the run's learner; returns the env steps taken."""
+        return pretrain(self.factories.trainer, collector, optimizer, iterations,
+                        progress=self.pretraining_progress,
+                        stop_if_asked=self.stop_if_asked)  # fmt: skip
 
     # --------------------------------------------------------------------------- results
     def summary(self, status: Status, error: str | None = None) -> Summary:
@@ -216,8 +188,7 @@ class LifelongRun:
 
     def write_files(self, status: Status, error: str | None = None) -> Summary:
         summary = self.summary(status, error)
-        write_returns(self.run_dir, self.state.returns)
-        write_summary(self.run_dir, summary)
+        self.store.write(summary, self.state.returns)
         return summary
 
     def write_last_files(self, status: Status, error: str | None = None) -> None:
@@ -279,20 +250,21 @@ class LifelongRun:
         Raises:
             NoIntactCheckpointError: there are checkpoints, but none can be read.
         """
-        with hold_run_dir(self.run_dir):
-            found = find_checkpoint(self.run_dir)
+        with self.store.hold():
+            found = self.store.newest()
             if found is None:
                 self.start_over(keep_pretraining=True)
                 return False
             self.load_state_dict(found.state)
+            st = self.state
+            moved = self.store.resumed(found, self.logger, st.periods_done * st.iterations)
             if found.skipped:
-                moved = set_aside([path for path, _ in found.skipped])
                 log.warning(
-                    "resuming from %s (after period %d) instead; set aside: %s", found.path,
-                    self.state.periods_done, ", ".join(str(p) for p in moved) or "none",
-                )  # fmt: skip
-            rewind_logs(self.logger, self.run_dir, self.state.periods_done * self.state.iterations)
-        self._dir_ready, self._packs = True, None
+                    "resuming from %s (after period %d) instead; set aside: %s",
+                    found.path,
+                    st.periods_done,
+                    ", ".join(map(str, moved)) or "none",
+                )
         return True
 
     def start_over(self, *, keep_pretraining: bool = False) -> None:
@@ -305,9 +277,7 @@ class LifelongRun:
             keep_pretraining: keep the pre-training's progress (MAML's meta-training), which a
                 resumed run with no finished period continues.
         """
-        with hold_run_dir(self.run_dir):
-            clear_run_dir(self.run_dir, self.logger, keep_pretraining=keep_pretraining)
-        self._dir_ready, self._packs = True, None
+        self.store.clear(self.logger, keep_pretraining=keep_pretraining)
 
     def pretraining_progress(self, done: int, total: int) -> None:
         """Called after each pre-training iteration (Robust's, Adaptive's, MAML's): hands the
@@ -345,9 +315,10 @@ class LifelongRun:
                 on_period_end(t)    # record, method (LLIRL: write back), persist (checkpoint)
 
         After every period the run files and a checkpoint are written atomically (the
-        ``persist`` phase, :class:`RunPersister`), so a run killed at any moment can be resumed
-        (:meth:`resume`) from its last finished period. The run directory's lock is held
-        throughout (:func:`~llirl.rundir.hold_run_dir`): one writer at a time. A run neither
+        ``persist`` phase, :class:`RunPersister`), so a run killed at any
+        moment can be resumed (:meth:`resume`) from its last finished period. The run
+        directory's lock is held throughout (:func:`~llirl.rundir.hold_run_dir`): one writer at a
+        time. A run neither
         resumed nor started over (:meth:`start_over`) starts over first, so that what an earlier
         run left in ``run_dir`` never mixes with its files.
 
@@ -362,20 +333,20 @@ class LifelongRun:
                 disk are unchanged and ``summary.json`` says ``"failed"``.
             Whatever else stops the run; ``summary.json`` then says ``"failed"``.
         """
-        with hold_run_dir(self.run_dir), frozen_heap():
+        with self.store.hold(), frozen_heap():
             return self._train(on_iteration)
 
     def _train(self, on_iteration: Callable[[dict[str, float]], None] | None) -> Summary:
         if self.state.complete:
             return self.write_files("complete")
-        if not self._dir_ready and self.state.periods_done == 0:
+        if not self.store.ready and self.state.periods_done == 0:
             # neither resumed nor started over: a fresh run, which continues the pre-training's
             # progress if it is this run's (it is keyed by the settings; another's is ignored)
             self.start_over(keep_pretraining=True)
         self.recorder.on_record = on_iteration
         self._started_at = time.perf_counter() - self.wall_time_s
         self._stop_requested = False
-        write_tasks(self.run_dir, self.schedule.tasks, self.labels)
+        self.store.write_tasks(self.schedule.tasks, self.labels)
         self.write_files("running")
         try:
             self.trainer.train()
@@ -407,11 +378,5 @@ class RunPersister:
             if not bool(torch.isfinite(p).all()):
                 raise NumericalError(f"policy parameter {name}", period + 1)
         run.wall_time_s = run.elapsed()
-        try:
-            if run._packs is None:
-                run._packs = PackWriter(run.run_dir)
-            save_checkpoint(run.run_dir, run.state_dict(), keep=run.checkpoint_keep,
-                            packs=run._packs)  # fmt: skip
-        except OSError as exc:  # a full disk, a quota: stop while the last checkpoint is whole
-            raise CheckpointWriteError(run.run_dir / CHECKPOINT_FILE, exc, period) from exc
+        run.store.save(run.state_dict(), period)
         run.write_files("running")
