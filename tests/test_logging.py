@@ -83,16 +83,16 @@ def test_every_iteration_of_a_period_is_on_disk_when_its_checkpoint_is_written(
     tmp_path, monkeypatch
 ):
     """A run killed right after a checkpoint has logged every iteration the checkpoint holds."""
-    import llirl.trainer.lifelong as lifelong
+    import llirl.trainer.store as store
 
     seen: list[int] = []
-    save = lifelong.save_checkpoint
+    save = store.save_checkpoint
 
     def recording_save(run_dir, state, **kwargs):
         seen.append(len(csv_steps(run_dir, names.TRAIN_RETURN)))
         save(run_dir, state, **kwargs)
 
-    monkeypatch.setattr(lifelong, "save_checkpoint", recording_save)
+    monkeypatch.setattr(store, "save_checkpoint", recording_save)
     build_run(compose_config(*RUN, "logger=csv"), tmp_path).train()
     assert seen == [ITERATIONS * (p + 1) for p in range(PERIODS)]
 

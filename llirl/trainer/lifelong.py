@@ -13,8 +13,8 @@ what it keeps and the run files are rewritten. The periods come from
 The period protocol, in one place: at every period boundary the clock calls its listeners by
 phase, ``record`` (the :class:`~llirl.periods.IterationRecorder` writes the period's last row),
 ``method`` (the method and its hooks choose or write back policies), ``persist``
-(:class:`RunPersister` checks the policy, writes the checkpoint and the
-run files). Each is registered once, when the run is built.
+(:class:`RunPersister` checks the policy, writes the checkpoint and the run files). Each is
+registered once, when the run is built.
 """
 
 from __future__ import annotations
