@@ -21,7 +21,6 @@ method:
     min_sigma: 0.05
     noise_dof: null
     resolution: 0.15
-    resolution_clusters: 4
     candidates: 64
   zeta: 1.0e-09
   normalise: true
@@ -93,3 +92,4 @@ checkpoint:
 progress: false
 resume: false
 overwrite: false
+bench: null
