@@ -13,6 +13,11 @@ from llirl.mixture import EnvModelMixture
 from llirl.mixture.regression import LENGTHSCALES, PRIOR_PRECISIONS, posterior, sums
 
 
+def _stats(mix: EnvModelMixture, x: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """The unweighted statistics of a batch under ``mix``'s normalisation and features."""
+    return sums(*mix._design(x, y))
+
+
 def _linear_mixture(**kwargs) -> EnvModelMixture:
     """Features [1, x] only, raw units, Gaussian noise: small enough to check by hand."""
     kwargs = {"num_features": 0, "normalise": False, "lengthscale": 1.0, "noise_dof": None,
@@ -38,7 +43,7 @@ def test_log_marginal_is_the_student_t_density():
     x = torch.rand(7, 1, generator=g, dtype=torch.float64)
     y = 2 * x[:, 0] - 1 + 0.1 * torch.randn(7, generator=g, dtype=torch.float64)
     mix = _linear_mixture()
-    stats = mix._statistics(x.float(), y.float().unsqueeze(-1))
+    stats = _stats(mix, x.float(), y.float().unsqueeze(-1))
     phi = torch.cat([torch.ones(7, 1, dtype=torch.float64), x.float().double()], -1)
     expected = _student_t_log_density(phi, y.float().double(), 0.5, 0.3**2)
     assert float(mix.log_marginal(*stats)) == pytest.approx(expected, rel=1e-9)
@@ -52,7 +57,7 @@ def test_predictive_is_a_ratio_of_evidences():
     mix = _linear_mixture(zeta=0.0, likelihood="sum")
     first = mix.infer(x1, y1)
     predictive = mix.log_likelihood(x2, y2)
-    both = mix.log_marginal(*mix._statistics(torch.cat([x1, x2]), torch.cat([y1, y2])))
+    both = mix.log_marginal(*_stats(mix, torch.cat([x1, x2]), torch.cat([y1, y2])))
     assert first.log_likelihood[0] + float(predictive[0]) == pytest.approx(float(both), rel=1e-9)
 
 
@@ -152,13 +157,13 @@ def test_the_first_period_chooses_the_hyperparameters_by_evidence():
     x, y, ep = _task_data(1.0, seed=0)
     mix = EnvModelMixture(2, 1, generator=torch.Generator().manual_seed(0))
     mix.infer(x, y, ep)
-    chosen = mix.log_marginal(*mix._statistics(x, y))
+    chosen = mix.log_marginal(*_stats(mix, x, y))
     for lengthscale in LENGTHSCALES:
         for precision in PRIOR_PRECISIONS:
             probe = EnvModelMixture(2, 1, lengthscale=lengthscale, prior_precision=precision,
                                         generator=torch.Generator().manual_seed(0))  # fmt: skip
             probe.x_norm.fit(x), probe.y_norm.fit(y)
-            assert float(probe.log_marginal(*probe._statistics(x, y))) <= float(chosen) + 1e-9
+            assert float(probe.log_marginal(*_stats(probe, x, y))) <= float(chosen) + 1e-9
     fixed = EnvModelMixture(2, 1, lengthscale=0.7, prior_precision=3.0)
     fixed.infer(x, y, ep)
     assert float(fixed.features.lengthscale) == 0.7 and fixed.prior_precision == 3.0

@@ -50,7 +50,6 @@ from llirl.mixture.regression import (
     LENGTHSCALES,
     PRIOR_PRECISIONS,
     RandomFeatures,
-    Statistics,
     choose_hyperparameters,
     posterior,
     student_t_weights,
@@ -232,10 +231,6 @@ class EnvModelMixture(MixtureBase):
     def _design(self, x: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(Phi, Y)``: the features of the normalised inputs and the normalised targets."""
         return self.features(self.x_norm(x)), self.y_norm(y).to(torch.float64)
-
-    def _statistics(self, x: torch.Tensor, y: torch.Tensor) -> Statistics:
-        """``(n, Phi^T Phi, Phi^T Y, diag(Y^T Y))`` of a normalised batch (unweighted)."""
-        return sums(*self._design(x, y))
 
     def _robust_weights(self, phi: torch.Tensor, yn: torch.Tensor) -> torch.Tensor | None:
         """Each sample's precision weight under Student-t noise with ``noise_dof`` degrees of
