@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from omegaconf import MISSING, OmegaConf
 
-from llirl.methods.registry import LLIRL_VARIANTS, METHODS, method_class
+from llirl.methods.registry import METHODS, method_class
 from tests.conftest import CONF, ROOT
 
 PACKAGES = ("llirl", "pipelines")
@@ -152,18 +152,25 @@ def test_no_function_is_longer_than_60_lines():
 
 
 def test_the_method_registry_matches_conf_method():
+    """Each method's name is its class's ``name`` and its config's ``name:`` (= the file's
+    stem, what ``method=`` selects); every other config is a variant of a listed method."""
     from llirl.report.paper import METHOD_ORDER
 
     assert tuple(m for m in METHODS if m in METHOD_ORDER) == METHOD_ORDER  # the paper's order
-    configs = {p.stem for p in (CONF / "method").glob("*.yaml")}
-    assert configs == set(METHODS) | set(LLIRL_VARIANTS)
-    for name in METHODS:
-        target = OmegaConf.load(CONF / "method" / f"{name}.yaml")["_target_"]
-        module, _, attr = target.rpartition(".")
+    variants = []
+    for path in sorted((CONF / "method").glob("*.yaml")):
+        node = OmegaConf.load(path)
+        assert node["name"] == path.stem, path
+        if path.stem not in METHODS:
+            variants.append(path.stem)
+            assert "_target_" not in node, path  # a variant builds its base's class
+            assert set(map(str, node.defaults)) & set(METHODS), (path, node.defaults)
+            continue
+        module, _, attr = str(node["_target_"]).rpartition(".")
         built = getattr(__import__(module, fromlist=[attr]), attr)
-        assert built is method_class(name), (name, target)
-    for variant in LLIRL_VARIANTS:
-        assert "llirl" in str(OmegaConf.load(CONF / "method" / f"{variant}.yaml").defaults)
+        assert built is method_class(path.stem) and built.name == path.stem, path
+    assert set(METHODS) <= {p.stem for p in (CONF / "method").glob("*.yaml")}
+    assert variants  # llirl_trunk, llirl_literal, ...
 
 
 def _settings_table(page: Path, after: str | None = None) -> dict[str, str]:

@@ -13,7 +13,7 @@ if TYPE_CHECKING:
     from llirl.methods.llirl_hooks import ClusterInferenceHook, PolicyWriteBackHook
     from llirl.methods.maml import MAML
     from llirl.methods.pretrained import PretrainedRestart
-    from llirl.methods.registry import LLIRL_VARIANTS, METHODS, method_class
+    from llirl.methods.registry import METHODS, method_class
     from llirl.methods.robust import Robust
 
 _EXPORTS = {
@@ -21,7 +21,6 @@ _EXPORTS = {
     "ClusterInferenceHook": "llirl.methods.llirl_hooks",
     "ContinualAdaptation": "llirl.methods.ca",
     "LLIRL": "llirl.methods.llirl",
-    "LLIRL_VARIANTS": "llirl.methods.registry",
     "METHODS": "llirl.methods.registry",
     "LifelongMethod": "llirl.methods.base",
     "MAML": "llirl.methods.maml",
@@ -33,7 +32,6 @@ _EXPORTS = {
 }
 __all__ = [
     "LLIRL",
-    "LLIRL_VARIANTS",
     "MAML",
     "METHODS",
     "Adaptive",
