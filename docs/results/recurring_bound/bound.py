@@ -1,0 +1,77 @@
+"""How well can any clustering do on the jittered recurring locomotion sequences?
+
+The sequences of ``schedule=recurring schedule.num_tasks=K schedule.num_periods=16
+schedule.jitter=J`` (K = 3 and 4 sites, J = 1% and 2% of the target range, seeds 0-4), clustered
+from the targets themselves, which LLIRL never sees: by their nearest site (each site at the
+mean of its visits, as if the sites were known), and by an online rule that joins a target to
+the nearest cluster mean within a line (a fraction of the range) or opens a cluster, at every
+line from 1% to 20% of the range. Every velocity
+env draws its targets uniformly from its range, so the figures hold for Hopper, HalfCheetah and
+Ant alike.
+
+    python docs/results/recurring_bound/bound.py
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from sklearn.metrics import adjusted_rand_score
+
+from llirl.choices import SequenceSpec
+from llirl.envs.sequences import generate_tasks
+from llirl.envs.tasks import UniformTaskSampler
+from llirl.seeding import make_generator
+
+
+def online(values: np.ndarray, line: float) -> list[int]:
+    """Join the nearest cluster whose mean lies within ``line``, else open one."""
+    means: list[float] = []
+    counts: list[int] = []
+    out: list[int] = []
+    for v in values:
+        if means:
+            d = np.abs(np.array(means) - v)
+            j = int(d.argmin())
+            if d[j] <= line:
+                counts[j] += 1
+                means[j] += (v - means[j]) / counts[j]
+                out.append(j)
+                continue
+        means.append(float(v))
+        counts.append(1)
+        out.append(len(means) - 1)
+    return out
+
+
+def main() -> None:
+    sampler = UniformTaskSampler([0.0], [1.0])  # targets as fractions of the range
+    seqs = []
+    for k in (3, 4):
+        for jitter in (0.01, 0.02):
+            for seed in range(5):
+                spec = SequenceSpec(kind="recurring", num_tasks=k, jitter=jitter)
+                tasks, labels = generate_tasks(spec, sampler, 16, make_generator(seed, "tasks"))
+                assert labels is not None
+                seqs.append((k, tasks[:, 0].numpy(), labels.numpy()))
+    lines = np.round(np.arange(0.01, 0.2001, 0.005), 3)
+    for k in (3, 4):
+        mine = [(v, lab) for kk, v, lab in seqs if kk == k]
+        sites = [np.array([v[lab == i].mean() for i in range(k)]) for v, lab in mine]
+        known = [
+            adjusted_rand_score(lab, np.abs(v[:, None] - c[None]).argmin(1))
+            for (v, lab), c in zip(mine, sites, strict=True)
+        ]
+        scores = np.array(
+            [[adjusted_rand_score(lab, online(v, L)) for v, lab in mine] for L in lines]
+        )
+        best = int(scores.mean(1).argmax())
+        gaps = sorted(float(np.diff(np.sort(c)).min()) for c in sites)
+        print(f"{k} sites ({len(mine)} sequences): sites known {np.mean(known):.3f}; "
+              f"best line {lines[best]:.3f} of the range {scores[best].mean():.3f}; "
+              f"line 0.05 {scores[np.argmin(abs(lines - 0.05))].mean():.3f}, "
+              f"0.15 {scores[np.argmin(abs(lines - 0.15))].mean():.3f}")  # fmt: skip
+        print(f"  closest two sites per sequence (fraction of the range): {np.round(gaps, 3)}")
+
+
+if __name__ == "__main__":
+    main()
