@@ -74,7 +74,6 @@ def validate_run_config(cfg: DictConfig) -> None:
             "true with resume=true: continue the run (resume) or start it over "
             "(overwrite), not both",
         )
-    _validate_device(cfg)
     check_range(
         cfg, "schedule.num_periods", lambda v: v >= 1, ">= 1 (or null)", integer=True, optional=True
     )
@@ -116,6 +115,7 @@ def validate_run_config(cfg: DictConfig) -> None:
                 optional=True)  # fmt: skip
     check_range(cfg, "checkpoint.keep", lambda v: v >= 1, ">= 1 (the newest checkpoint and the "
                 "keep - 1 before it)", integer=True, optional=True)  # fmt: skip
+    _validate_device(cfg)  # last: the one check that imports torch (seconds); the rest are instant
 
 
 def _validate_schedule(cfg: DictConfig) -> None:

@@ -29,7 +29,7 @@ import sys
 import textwrap
 from pathlib import Path
 from types import FrameType
-from typing import Any, NoReturn, cast
+from typing import TYPE_CHECKING, Any, NoReturn, cast
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
@@ -51,7 +51,10 @@ from llirl.rundir import (
     differing_settings,
     hold_run_dir,
 )
-from llirl.trainer import LifelongRun, build_run
+
+if TYPE_CHECKING:  # the trainer (torch, torchrl) is imported once the command line is checked,
+    # so that a refusal or --help answers in about a second
+    from llirl.trainer import LifelongRun
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 #: What Hydra puts into a run directory before the command runs: a directory holding no more was
@@ -115,6 +118,8 @@ def _prepare(cfg: DictConfig, run_dir: Path) -> LifelongRun | None:
             return None
     elif not cfg.get("resume") and not cfg.get("overwrite"):
         _refuse_to_replace(run_dir)
+    from llirl.trainer import build_run
+
     run = build_run(cfg, run_dir)
     resumed = bool(cfg.get("resume")) and run.resume()  # with nothing to resume, starts over
     if resumed:
