@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from llirl.report import multiseed
 from llirl.report.figures import (
@@ -37,6 +38,7 @@ from llirl.report.tables import (
     clusters_markdown,
     clusters_rows,
     csv_text,
+    markdown,
     results_markdown,
     results_rows,
     write_text,
@@ -182,7 +184,7 @@ def _row_tables(
     md_columns = [*multiseed.ROW_MARKDOWN_COLUMNS, *stat_columns]
     csv_columns = [*multiseed.ROW_COLUMNS, *stat_columns]
     return [
-        write_text(out / f"{name}.md", multiseed.markdown(rows, md_columns, left=3)),
+        write_text(out / f"{name}.md", markdown(pd.DataFrame(rows, columns=md_columns), 3) + "\n"),
         write_text(out / f"{name}.csv", csv_text(rows, csv_columns)),
     ]
 

@@ -254,14 +254,6 @@ __all__ = [
 ]
 
 
-def markdown(rows: Sequence[dict[str, Any]], columns: Sequence[str], left: int = 2) -> str:
-    """A Markdown table of ``rows`` (the first ``left`` columns, names, left-aligned; numbers
-    right)."""
-    lines = [list(columns), ["---"] * left + ["---:"] * (len(columns) - left)]
-    lines += [[str(row.get(c, "")) for c in columns] for row in rows]
-    return "\n".join("| " + " | ".join(cells) + " |" for cells in lines) + "\n"
-
-
 def profile_figure(scores: dict[str, np.ndarray], colors: dict[str, Any], env: str) -> Any:
     """Performance profiles of one env's rows: fraction of (run, period) scores above tau."""
     from llirl.report.figures import new_figure

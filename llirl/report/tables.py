@@ -15,13 +15,12 @@ caption line names the protocol of every cell.
 
 from __future__ import annotations
 
-import csv
-import io
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from llirl.report.metrics import EnvResults, GroupStats
 from llirl.report.paper import (
@@ -49,11 +48,17 @@ def _pm(estimate: Estimate | None, digits: int = 2) -> str:
     return f"{estimate.value:.{digits}f} ± {estimate.se:.{digits}f}"
 
 
-def _markdown(header: Sequence[str], rows: Sequence[Sequence[str]], left: int = 1) -> str:
-    """A Markdown table; the first ``left`` columns (names) align left, numbers right."""
-    align = ["---"] * left + ["---:"] * (len(header) - left)
-    lines = [header, align, *rows]
+def markdown(frame: pd.DataFrame, left: int = 1) -> str:
+    """``frame`` as a Markdown table; the first ``left`` columns (names) align left, numbers
+    right. Cells are written as they are, unpadded (``DataFrame.to_markdown`` pads every cell to
+    its column's width, so one changed number would rewrite the lines of a whole column)."""
+    align = ["---"] * left + ["---:"] * (frame.shape[1] - left)
+    lines = [list(map(str, frame.columns)), align, *frame.astype(str).to_numpy().tolist()]
     return "\n".join("| " + " | ".join(cells) + " |" for cells in lines)
+
+
+def _markdown(header: Sequence[str], rows: Sequence[Sequence[str]], left: int = 1) -> str:
+    return markdown(pd.DataFrame(list(rows), columns=list(header)), left)
 
 
 def _all_stats(results: Sequence[EnvResults]) -> list[GroupStats]:
@@ -377,14 +382,11 @@ def clusters_rows(results: Sequence[EnvResults]) -> list[dict[str, Any]]:
 
 
 def csv_text(rows: Sequence[dict[str, Any]], columns: Sequence[str] | None = None) -> str:
-    """Rows as CSV text with ``\\n`` line ends, floats written in full (``repr``)."""
-    buf = io.StringIO()
-    fields = list(columns) if columns is not None else list(rows[0]) if rows else []
-    writer = csv.DictWriter(buf, fieldnames=fields, lineterminator="\n")
-    writer.writeheader()
-    for row in rows:
-        writer.writerow({k: "" if row.get(k) is None else row[k] for k in fields})
-    return buf.getvalue()
+    """Rows as CSV text with ``\\n`` line ends, floats written in full (``repr``), a missing or
+    ``None`` value as an empty field. ``object`` columns keep integers integers beside blanks."""
+    frame = pd.DataFrame(list(rows), columns=None if columns is None else list(columns),
+                         dtype=object)  # fmt: skip
+    return str(frame.to_csv(index=False, lineterminator="\n"))
 
 
 def write_text(path: Path, text: str) -> Path:
