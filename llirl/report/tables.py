@@ -15,6 +15,7 @@ caption line names the protocol of every cell.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -38,13 +39,7 @@ from llirl.report.stats import Estimate
 CITATION = "Wang, Chen and Dong (2021)"
 
 
-def _num(value: float | None, digits: int = 2) -> str:
-    return "" if value is None else f"{value:.{digits}f}"
-
-
-def _pm(estimate: Estimate | None, digits: int = 2) -> str:
-    if estimate is None:
-        return ""
+def _pm(estimate: Estimate, digits: int = 2) -> str:
     return f"{estimate.value:.{digits}f} ± {estimate.se:.{digits}f}"
 
 
@@ -57,27 +52,8 @@ def markdown(frame: pd.DataFrame, left: int = 1) -> str:
     return "\n".join("| " + " | ".join(cells) + " |" for cells in lines)
 
 
-def _markdown(header: Sequence[str], rows: Sequence[Sequence[str]], left: int = 1) -> str:
-    return markdown(pd.DataFrame(list(rows), columns=list(header)), left)
-
-
 def _all_stats(results: Sequence[EnvResults]) -> list[GroupStats]:
     return [s for r in results for s in r.stats]
-
-
-#: A row of a methods x environments table: its label and the protocol of its cells.
-RowKey = tuple[str, Protocol]
-
-
-def _row_keys(results: Sequence[EnvResults]) -> list[RowKey]:
-    """The rows of a wide table in the paper's method order: one per label and protocol, so
-    that a row never mixes protocols across its environments."""
-    seen: dict[RowKey, tuple[tuple[int, str], str, tuple[int, int, int]]] = {}
-    for s in _all_stats(results):
-        g = s.group
-        seen.setdefault((g.label, g.protocol),
-                        (method_sort_key(g.method), g.label, g.protocol.sort_key()))  # fmt: skip
-    return sorted(seen, key=lambda key: seen[key])
 
 
 def _protocols(results: Sequence[EnvResults]) -> list[Protocol]:
@@ -117,9 +93,9 @@ def _seed_note(results: Sequence[EnvResults]) -> str:
     )
 
 
-def _cell(estimate: Estimate | None, mark_seeds: bool, digits: int = 2) -> str:
+def _cell(estimate: Estimate, mark_seeds: bool, digits: int = 2) -> str:
     text = _pm(estimate, digits)
-    if estimate is not None and mark_seeds and estimate.over == "seeds":
+    if mark_seeds and estimate.over == "seeds":
         text += f" (n={estimate.n})"
     return text
 
@@ -128,68 +104,64 @@ def _varied_seeds(results: Sequence[EnvResults]) -> bool:
     return len({tuple(s.group.seeds) for s in _all_stats(results)}) > 1
 
 
-def _row_stats(result: EnvResults, key: RowKey) -> GroupStats | None:
-    """The cell of row ``key`` on one environment: ``None`` where the row's method was not run
-    there with the row's protocol."""
-    label, protocol = key
-    stats = result.row(label)
-    return stats if stats is not None and stats.group.protocol == protocol else None
+#: A cell of a methods x environments table: its text for a row on an environment.
+Cell = Callable[[EnvResults, GroupStats], str]
+#: What orders the rows of a wide table (the paper's method order, then label and protocol) and
+#: names them: a row never mixes protocols across its environments.
+_ROW_INDEX = ("rank", "method_name", "method", "T", "iterations", "episodes", "protocol")
 
 
-def _wide_table(
-    results: Sequence[EnvResults],
-    columns: Sequence[tuple[str, Callable[[EnvResults, GroupStats | None, str], str]]],
-) -> str:
-    """A methods x environments table with ``columns`` (heading, cell) under each environment;
-    ``{env}`` in a heading stands for the environment's title. With more than one protocol a
-    ``protocol`` column names each row's."""
-    mixed = len(_protocols(results)) > 1
-    header = ["method", *(["protocol"] if mixed else [])]
-    for r in results:
-        header += [name.format(env=env_title(r.env)) for name, _ in columns]
-    rows = []
-    for key in _row_keys(results):
-        row = [key[0], *([key[1].short()] if mixed else [])]
-        for r in results:
-            stats = _row_stats(r, key)
-            row += [cell(r, stats, key[0]) for _, cell in columns]
-        rows.append(row)
-    return _markdown(header, rows, left=2 if mixed else 1)
+def _row_index(stats: GroupStats) -> dict[str, Any]:
+    g = stats.group
+    order = (*method_sort_key(g.method), g.label, *g.protocol.sort_key(), g.protocol.short())
+    return dict(zip(_ROW_INDEX, order, strict=True))
+
+
+def _wide_table(results: Sequence[EnvResults], columns: Sequence[tuple[str, Cell]]) -> str:
+    """A methods x environments table with ``columns`` (heading, cell) under each environment,
+    blank where a row's method was not run on an environment with the row's protocol; ``{env}``
+    in a heading stands for the environment's title. With more than one protocol a ``protocol``
+    column names each row's."""
+    cells = pd.DataFrame([
+        {**_row_index(s), "env": r.env, "heading": heading, "text": cell(r, s)}
+        for r in results for s in r.stats for heading, cell in columns
+    ])  # fmt: skip
+    wide = cells.pivot_table("text", index=list(_ROW_INDEX), columns=["env", "heading"],
+                             aggfunc="first")  # fmt: skip
+    order = [(r.env, heading) for r in results for heading, _ in columns]
+    wide = wide.reindex(columns=pd.MultiIndex.from_tuples(order)).fillna("")
+    names = ["method", *(["protocol"] if len(_protocols(results)) > 1 else [])]
+    headings = [heading.format(env=env_title(env)) for env, heading in order]
+    body = pd.DataFrame(wide.to_numpy(), columns=headings)
+    return markdown(pd.concat([wide.index.to_frame(index=False)[names], body], axis=1), len(names))
 
 
 def _mean_return_table(results: Sequence[EnvResults]) -> str:
     mark = _varied_seeds(results)
 
-    def ours(r: EnvResults, s: GroupStats | None, label: str) -> str:
-        return _cell(s.mean_return if s else None, mark)
-
-    def paper(r: EnvResults, s: GroupStats | None, label: str) -> str:
-        value = paper_return(s.group.method, r.env) if s else None
-        if value is None or s is None:
+    def paper(r: EnvResults, s: GroupStats) -> str:
+        value = paper_return(s.group.method, r.env)
+        if value is None:
             return ""
         same = s.group.protocol.values() == PAPER_PROTOCOLS.get(r.env)
-        return _num(value) if same else f"({_num(value)})"
+        return f"{value:.2f}" if same else f"({value:.2f})"
 
-    return _wide_table(results, [("{env}", ours), ("paper", paper)])
+    return _wide_table(
+        results, [("{env}", lambda r, s: _cell(s.mean_return, mark)), ("paper", paper)]
+    )
 
 
 def _jumpstart_final_table(results: Sequence[EnvResults]) -> str:
     mark = _varied_seeds(results)
-
-    def jumpstart(r: EnvResults, s: GroupStats | None, label: str) -> str:
-        return _cell(s.jumpstart if s else None, mark)
-
-    def final(r: EnvResults, s: GroupStats | None, label: str) -> str:
-        return _cell(s.final if s else None, mark)
-
-    return _wide_table(results, [("{env} jumpstart", jumpstart), ("{env} final", final)])
+    return _wide_table(results, [("{env} jumpstart", lambda r, s: _cell(s.jumpstart, mark)),
+                                 ("{env} final", lambda r, s: _cell(s.final, mark))])  # fmt: skip
 
 
 def _time_table(results: Sequence[EnvResults]) -> str:
     mark = _varied_seeds(results)
 
-    def time(r: EnvResults, s: GroupStats | None, label: str) -> str:
-        return _cell(r.time_to_threshold[label] if s else None, mark, digits=1)
+    def time(r: EnvResults, s: GroupStats) -> str:
+        return _cell(r.time_to_threshold[s.group.label], mark, digits=1)
 
     return _wide_table(results, [("{env}", time)])
 
@@ -216,17 +188,14 @@ def _identical_note(results: Sequence[EnvResults]) -> str:
     """Names the rows of one environment whose runs gave identical returns, run for run: in a
     figure their lines lie one on the other, and in a table their numbers are equal, which a
     reader would otherwise take for a slip."""
-    notes = []
-    for r in results:
-        stats = list(r.stats)
-        for i, a in enumerate(stats):
-            for b in stats[i + 1 :]:
-                ra, rb = a.group.runs, b.group.runs
-                if len(ra) == len(rb) and all(
-                    np.array_equal(x.returns, y.returns, equal_nan=True)
-                    for x, y in zip(ra, rb, strict=True)
-                ):
-                    notes.append(f"{a.group.label} and {b.group.label} on {env_title(r.env)}")
+    notes = [
+        f"{a.group.label} and {b.group.label} on {env_title(r.env)}"
+        for r in results
+        for a, b in itertools.combinations(r.stats, 2)
+        if len(a.group.runs) == len(b.group.runs)
+        and all(np.array_equal(x.returns, y.returns, equal_nan=True)
+                for x, y in zip(a.group.runs, b.group.runs, strict=True))
+    ]  # fmt: skip
     if not notes:
         return ""
     return (
@@ -334,15 +303,15 @@ def _clusters_text(stats: GroupStats) -> str:
 
 def clusters_markdown(results: Sequence[EnvResults]) -> str:
     """``clusters.md``: the number of clusters each run ended with, and its mean return."""
-    header = ["method", "environment", "protocol", "n", "seeds", "clusters L", "mean return",
-              "paper L"]  # fmt: skip
-    rows = [
-        [s.group.label, env_title(r.env), s.group.protocol.short(), str(s.group.n),
-         ", ".join(map(str, s.group.seeds)), _clusters_text(s), _pm(s.mean_return),
-         str(paper_num_clusters(r.env) or "")]
-        for r, s, _ in _cluster_stats(results)
-    ]  # fmt: skip
-    if not rows:
+    rows = pd.DataFrame(
+        [[s.group.label, env_title(r.env), s.group.protocol.short(), str(s.group.n),
+          ", ".join(map(str, s.group.seeds)), _clusters_text(s), _pm(s.mean_return),
+          str(paper_num_clusters(r.env) or "")]
+         for r, s, _ in _cluster_stats(results)],
+        columns=["method", "environment", "protocol", "n", "seeds", "clusters L", "mean return",
+                 "paper L"],
+    )  # fmt: skip
+    if rows.empty:
         return "## Clusters\n\nNo run with clusters (LLIRL) or CA in the report.\n"
     note = (
         f"protocol: {SHORT_MEANING}; n: the seeds of the row. "
@@ -351,7 +320,7 @@ def clusters_markdown(results: Sequence[EnvResults]) -> str:
         f"Mean return ± as in `table.md`. paper L: the clusters LLIRL found in {CITATION} "
         "(captions of Tables 2 and 4; Table 3 finds 4 to 6 clusters suffice on navigation)."
     )
-    return "\n\n".join(["## Clusters", _markdown(header, rows, left=3), note]) + "\n"
+    return "\n\n".join(["## Clusters", markdown(rows, left=3), note]) + "\n"
 
 
 #: The columns of ``clusters.csv`` (written even when no row has clusters).
