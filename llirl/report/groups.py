@@ -20,6 +20,8 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import pandas as pd
+
 from llirl.report.paper import env_sort_key, method_sort_key
 from llirl.report.protocol import PROTOCOL_SETTINGS, Protocol, pooled_protocol, run_protocol
 from llirl.report.runs import Run
@@ -143,18 +145,13 @@ def _varying_keys(runs: Sequence[Run]) -> list[str]:
     """Keys whose value differs between runs of one method on one same environment.
 
     A key that is constant within every environment (a longer schedule on locomotion than on
-    navigation) names no variant, so it does not split rows.
+    navigation) names no variant, so it does not split rows. A key a run lacks reads as ``null``.
     """
-    by_env: dict[str, list[dict[str, Any]]] = defaultdict(list)
-    for run in runs:
-        by_env[run.env].append(run_settings(run))
-    varying: set[str] = set()
-    for settings in by_env.values():
-        keys = set().union(*settings)
-        for key in keys:
-            if len({_hashable(s.get(key)) for s in settings}) > 1:
-                varying.add(key)
-    return sorted(varying, key=_label_order)
+    settings = pd.DataFrame(
+        [{k: _hashable(v) for k, v in run_settings(run).items()} for run in runs], dtype=object
+    ).fillna(_hashable(None))
+    varying = settings.groupby([run.env for run in runs]).nunique().gt(1).any()
+    return sorted(varying.index[varying], key=_label_order)
 
 
 def _label_order(key: str) -> tuple[int, str]:
