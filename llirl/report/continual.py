@@ -23,12 +23,13 @@ Every metric is in return units, and every formula is in docs/evaluation.md:
 
 from __future__ import annotations
 
-from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import pandas as pd
 from sklearn.metrics import adjusted_rand_score, normalized_mutual_info_score
+from sklearn.metrics.cluster import contingency_matrix
 
 
 def _in_last(evals: np.ndarray, columns: Sequence[int]) -> list[int]:
@@ -37,26 +38,24 @@ def _in_last(evals: np.ndarray, columns: Sequence[int]) -> list[int]:
     return [j for j in columns if evals.shape[0] and np.isfinite(evals[-1, j])]
 
 
-def forgetting(evals: np.ndarray, columns: Sequence[int]) -> float | None:
+def _over_tasks(
+    evals: np.ndarray, columns: Sequence[int], change: Callable[[np.ndarray], float]
+) -> float | None:
     """Mean over ``columns`` evaluated at least twice, the last time by the last evaluation, of
-    ``max earlier - last``; ``None`` if no column qualifies."""
-    values = []
-    for j in _in_last(evals, columns):
-        seen = evals[np.isfinite(evals[:, j]), j]
-        if seen.size >= 2:
-            values.append(float(seen[:-1].max() - seen[-1]))
+    ``change`` of a column's evaluations in order; ``None`` if no column qualifies."""
+    seen = [evals[np.isfinite(evals[:, j]), j] for j in _in_last(evals, columns)]
+    values = [float(change(e)) for e in seen if e.size >= 2]
     return float(np.mean(values)) if values else None
+
+
+def forgetting(evals: np.ndarray, columns: Sequence[int]) -> float | None:
+    """``max earlier - last`` over the columns of :func:`_over_tasks`."""
+    return _over_tasks(evals, columns, lambda e: e[:-1].max() - e[-1])
 
 
 def backward_transfer(evals: np.ndarray, columns: Sequence[int]) -> float | None:
-    """Mean over ``columns`` evaluated at least twice, the last time by the last evaluation, of
-    ``last - first``."""
-    values = []
-    for j in _in_last(evals, columns):
-        seen = evals[np.isfinite(evals[:, j]), j]
-        if seen.size >= 2:
-            values.append(float(seen[-1] - seen[0]))
-    return float(np.mean(values)) if values else None
+    """``last - first`` over the columns of :func:`_over_tasks`."""
+    return _over_tasks(evals, columns, lambda e: e[-1] - e[0])
 
 
 def forward_transfer(
@@ -73,15 +72,11 @@ def forward_transfer(
 def revisit_gain(returns: np.ndarray, labels: Sequence[int]) -> float | None:
     """First-iteration return on revisits minus on first visits (finished periods only)."""
     done = int(np.isfinite(returns).all(axis=1).sum())
-    seen: set[int] = set()
-    first: list[float] = []
-    again: list[float] = []
-    for t, label in enumerate(list(labels)[:done]):
-        (again if label in seen else first).append(float(returns[t, 0]))
-        seen.add(label)
-    if not first or not again:
+    revisit = pd.Series(list(labels)[:done], dtype=object).duplicated().to_numpy(dtype=bool)
+    jumpstart = returns[: revisit.size, 0]
+    if not revisit.any():  # (the first period is never a revisit)
         return None
-    return float(np.mean(again) - np.mean(first))
+    return float(np.mean(jumpstart[revisit]) - np.mean(jumpstart[~revisit]))
 
 
 @dataclass(frozen=True)
@@ -98,14 +93,11 @@ class ClusterQuality:
 def cluster_quality(assignments: Sequence[int], labels: Sequence[int]) -> ClusterQuality:
     """ARI, NMI, purity and the cluster count of ``assignments`` against ``labels``."""
     a, y = list(assignments), list(labels)[: len(assignments)]
-    majority = sum(
-        Counter(label for label, c in zip(y, a, strict=True) if c == cluster).most_common(1)[0][1]
-        for cluster in set(a)
-    )
     return ClusterQuality(
         ari=float(adjusted_rand_score(y, a)),
         nmi=float(normalized_mutual_info_score(y, a)),
-        purity=majority / len(a),
+        # each cluster's (column's) majority label: the largest count of its contingency column
+        purity=float(contingency_matrix(y, a).max(axis=0).sum() / len(a)),
         num_clusters=len(set(a)),
         num_tasks=len(set(y)),
     )
