@@ -241,43 +241,35 @@ def results_markdown(results: Sequence[EnvResults]) -> str:
     return "\n\n".join(sections) + "\n"
 
 
-def _seeds_text(stats: GroupStats) -> str:
-    return ";".join(map(str, stats.group.seeds))
-
-
-def _protocol_cells(stats: GroupStats) -> dict[str, int | None]:
-    return protocol_cells(stats.group.protocol, stats.group.n)
+def _row_names(result: EnvResults, stats: GroupStats) -> dict[str, Any]:
+    """The columns that name a CSV row: method variant, method, env, protocol, ``n``, seeds."""
+    g = stats.group
+    return {"method": g.label, "method_name": g.method, "env": result.env,
+            **protocol_cells(g.protocol, g.n), "seeds": ";".join(map(str, g.seeds))}  # fmt: skip
 
 
 def results_rows(results: Sequence[EnvResults]) -> list[dict[str, Any]]:
     """``table.csv``: one row per method variant, environment and protocol."""
-    rows = []
-    for r in results:
-        for s in r.stats:
-            time = r.time_to_threshold[s.group.label]
-            rows.append(
-                {
-                    "method": s.group.label,
-                    "method_name": s.group.method,
-                    "env": r.env,
-                    **_protocol_cells(s),
-                    "seeds": _seeds_text(s),
-                    "se_over": s.mean_return.over,
-                    "mean_return": s.mean_return.value,
-                    "se_return": s.mean_return.se,
-                    "jumpstart_return": s.jumpstart.value,
-                    "se_jumpstart_return": s.jumpstart.se,
-                    "final_return": s.final.value,
-                    "se_final_return": s.final.se,
-                    "threshold": r.threshold.value,
-                    "time_to_threshold": time.value,
-                    "se_time_to_threshold": time.se,
-                    "paper_return": paper_return(s.group.method, r.env),
-                    "paper_table": paper_table_name(r.env),
-                    "runs": ";".join(str(run.path) for run in s.group.runs),
-                }
-            )
-    return rows
+    return [
+        {
+            **_row_names(r, s),
+            "se_over": s.mean_return.over,
+            "mean_return": s.mean_return.value,
+            "se_return": s.mean_return.se,
+            "jumpstart_return": s.jumpstart.value,
+            "se_jumpstart_return": s.jumpstart.se,
+            "final_return": s.final.value,
+            "se_final_return": s.final.se,
+            "threshold": r.threshold.value,
+            "time_to_threshold": r.time_to_threshold[s.group.label].value,
+            "se_time_to_threshold": r.time_to_threshold[s.group.label].se,
+            "paper_return": paper_return(s.group.method, r.env),
+            "paper_table": paper_table_name(r.env),
+            "runs": ";".join(str(run.path) for run in s.group.runs),
+        }
+        for r in results
+        for s in r.stats
+    ]
 
 
 def _cluster_stats(results: Sequence[EnvResults]) -> list[tuple[EnvResults, GroupStats, float]]:
@@ -334,11 +326,7 @@ def clusters_rows(results: Sequence[EnvResults]) -> list[dict[str, Any]]:
     """``clusters.csv``: one row per method variant with clusters and environment."""
     return [
         {
-            "method": s.group.label,
-            "method_name": s.group.method,
-            "env": r.env,
-            **_protocol_cells(s),
-            "seeds": _seeds_text(s),
+            **_row_names(r, s),
             "num_clusters": mean,
             "num_clusters_per_seed": ";".join(map(str, s.num_clusters or [1])),
             "mean_return": s.mean_return.value,
