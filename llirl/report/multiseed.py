@@ -34,6 +34,7 @@ from llirl.report.groups import RunGroup
 from llirl.report.paper import env_title, paper_return
 from llirl.report.protocol import PROTOCOL_COLUMNS, protocol_cells
 from llirl.report.runs import Run
+from llirl.report.stats import standard_error
 
 INSTALL_HINT = "pip install -e '.[stats]'"
 
@@ -150,8 +151,7 @@ def _mean_se(values: Sequence[float | None]) -> str:
         return "—"
     if len(kept) == 1:
         return f"{kept[0]:.2f}"
-    se = float(np.std(kept, ddof=1) / math.sqrt(len(kept)))
-    return f"{np.mean(kept):.2f} ± {se:.2f}"
+    return f"{np.mean(kept):.2f} ± {standard_error(np.asarray(kept)):.2f}"
 
 
 CONTINUAL_COLUMNS = ("forgetting", "backward", "forward", "revisit gain", "ARI", "NMI", "purity",
