@@ -34,6 +34,7 @@ from llirl.report.groups import RunGroup
 from llirl.report.paper import env_title, paper_return
 from llirl.report.protocol import PROTOCOL_COLUMNS, protocol_cells
 from llirl.report.runs import Run
+from llirl.report.stats import standard_error
 
 INSTALL_HINT = "pip install -e '.[stats]'"
 
@@ -150,8 +151,7 @@ def _mean_se(values: Sequence[float | None]) -> str:
         return "—"
     if len(kept) == 1:
         return f"{kept[0]:.2f}"
-    se = float(np.std(kept, ddof=1) / math.sqrt(len(kept)))
-    return f"{np.mean(kept):.2f} ± {se:.2f}"
+    return f"{np.mean(kept):.2f} ± {standard_error(np.asarray(kept)):.2f}"
 
 
 CONTINUAL_COLUMNS = ("forgetting", "backward", "forward", "revisit gain", "ARI", "NMI", "purity",
@@ -252,14 +252,6 @@ __all__ = [
     "run_metrics",
     "score_matrix",
 ]
-
-
-def markdown(rows: Sequence[dict[str, Any]], columns: Sequence[str], left: int = 2) -> str:
-    """A Markdown table of ``rows`` (the first ``left`` columns, names, left-aligned; numbers
-    right)."""
-    lines = [list(columns), ["---"] * left + ["---:"] * (len(columns) - left)]
-    lines += [[str(row.get(c, "")) for c in columns] for row in rows]
-    return "\n".join("| " + " | ".join(cells) + " |" for cells in lines) + "\n"
 
 
 def profile_figure(scores: dict[str, np.ndarray], colors: dict[str, Any], env: str) -> Any:

@@ -15,13 +15,13 @@ caption line names the protocol of every cell.
 
 from __future__ import annotations
 
-import csv
-import io
+import itertools
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from llirl.report.metrics import EnvResults, GroupStats
 from llirl.report.paper import (
@@ -39,40 +39,21 @@ from llirl.report.stats import Estimate
 CITATION = "Wang, Chen and Dong (2021)"
 
 
-def _num(value: float | None, digits: int = 2) -> str:
-    return "" if value is None else f"{value:.{digits}f}"
-
-
-def _pm(estimate: Estimate | None, digits: int = 2) -> str:
-    if estimate is None:
-        return ""
+def _pm(estimate: Estimate, digits: int = 2) -> str:
     return f"{estimate.value:.{digits}f} ± {estimate.se:.{digits}f}"
 
 
-def _markdown(header: Sequence[str], rows: Sequence[Sequence[str]], left: int = 1) -> str:
-    """A Markdown table; the first ``left`` columns (names) align left, numbers right."""
-    align = ["---"] * left + ["---:"] * (len(header) - left)
-    lines = [header, align, *rows]
+def markdown(frame: pd.DataFrame, left: int = 1) -> str:
+    """``frame`` as a Markdown table; the first ``left`` columns (names) align left, numbers
+    right. Cells are written as they are, unpadded (``DataFrame.to_markdown`` pads every cell to
+    its column's width, so one changed number would rewrite the lines of a whole column)."""
+    align = ["---"] * left + ["---:"] * (frame.shape[1] - left)
+    lines = [list(map(str, frame.columns)), align, *frame.astype(str).to_numpy().tolist()]
     return "\n".join("| " + " | ".join(cells) + " |" for cells in lines)
 
 
 def _all_stats(results: Sequence[EnvResults]) -> list[GroupStats]:
     return [s for r in results for s in r.stats]
-
-
-#: A row of a methods x environments table: its label and the protocol of its cells.
-RowKey = tuple[str, Protocol]
-
-
-def _row_keys(results: Sequence[EnvResults]) -> list[RowKey]:
-    """The rows of a wide table in the paper's method order: one per label and protocol, so
-    that a row never mixes protocols across its environments."""
-    seen: dict[RowKey, tuple[tuple[int, str], str, tuple[int, int, int]]] = {}
-    for s in _all_stats(results):
-        g = s.group
-        seen.setdefault((g.label, g.protocol),
-                        (method_sort_key(g.method), g.label, g.protocol.sort_key()))  # fmt: skip
-    return sorted(seen, key=lambda key: seen[key])
 
 
 def _protocols(results: Sequence[EnvResults]) -> list[Protocol]:
@@ -112,9 +93,9 @@ def _seed_note(results: Sequence[EnvResults]) -> str:
     )
 
 
-def _cell(estimate: Estimate | None, mark_seeds: bool, digits: int = 2) -> str:
+def _cell(estimate: Estimate, mark_seeds: bool, digits: int = 2) -> str:
     text = _pm(estimate, digits)
-    if estimate is not None and mark_seeds and estimate.over == "seeds":
+    if mark_seeds and estimate.over == "seeds":
         text += f" (n={estimate.n})"
     return text
 
@@ -123,68 +104,64 @@ def _varied_seeds(results: Sequence[EnvResults]) -> bool:
     return len({tuple(s.group.seeds) for s in _all_stats(results)}) > 1
 
 
-def _row_stats(result: EnvResults, key: RowKey) -> GroupStats | None:
-    """The cell of row ``key`` on one environment: ``None`` where the row's method was not run
-    there with the row's protocol."""
-    label, protocol = key
-    stats = result.row(label)
-    return stats if stats is not None and stats.group.protocol == protocol else None
+#: A cell of a methods x environments table: its text for a row on an environment.
+Cell = Callable[[EnvResults, GroupStats], str]
+#: What orders the rows of a wide table (the paper's method order, then label and protocol) and
+#: names them: a row never mixes protocols across its environments.
+_ROW_INDEX = ("rank", "method_name", "method", "T", "iterations", "episodes", "protocol")
 
 
-def _wide_table(
-    results: Sequence[EnvResults],
-    columns: Sequence[tuple[str, Callable[[EnvResults, GroupStats | None, str], str]]],
-) -> str:
-    """A methods x environments table with ``columns`` (heading, cell) under each environment;
-    ``{env}`` in a heading stands for the environment's title. With more than one protocol a
-    ``protocol`` column names each row's."""
-    mixed = len(_protocols(results)) > 1
-    header = ["method", *(["protocol"] if mixed else [])]
-    for r in results:
-        header += [name.format(env=env_title(r.env)) for name, _ in columns]
-    rows = []
-    for key in _row_keys(results):
-        row = [key[0], *([key[1].short()] if mixed else [])]
-        for r in results:
-            stats = _row_stats(r, key)
-            row += [cell(r, stats, key[0]) for _, cell in columns]
-        rows.append(row)
-    return _markdown(header, rows, left=2 if mixed else 1)
+def _row_index(stats: GroupStats) -> dict[str, Any]:
+    g = stats.group
+    order = (*method_sort_key(g.method), g.label, *g.protocol.sort_key(), g.protocol.short())
+    return dict(zip(_ROW_INDEX, order, strict=True))
+
+
+def _wide_table(results: Sequence[EnvResults], columns: Sequence[tuple[str, Cell]]) -> str:
+    """A methods x environments table with ``columns`` (heading, cell) under each environment,
+    blank where a row's method was not run on an environment with the row's protocol; ``{env}``
+    in a heading stands for the environment's title. With more than one protocol a ``protocol``
+    column names each row's."""
+    cells = pd.DataFrame([
+        {**_row_index(s), "env": r.env, "heading": heading, "text": cell(r, s)}
+        for r in results for s in r.stats for heading, cell in columns
+    ])  # fmt: skip
+    wide = cells.pivot_table("text", index=list(_ROW_INDEX), columns=["env", "heading"],
+                             aggfunc="first")  # fmt: skip
+    order = [(r.env, heading) for r in results for heading, _ in columns]
+    wide = wide.reindex(columns=pd.MultiIndex.from_tuples(order)).fillna("")
+    names = ["method", *(["protocol"] if len(_protocols(results)) > 1 else [])]
+    headings = [heading.format(env=env_title(env)) for env, heading in order]
+    body = pd.DataFrame(wide.to_numpy(), columns=headings)
+    return markdown(pd.concat([wide.index.to_frame(index=False)[names], body], axis=1), len(names))
 
 
 def _mean_return_table(results: Sequence[EnvResults]) -> str:
     mark = _varied_seeds(results)
 
-    def ours(r: EnvResults, s: GroupStats | None, label: str) -> str:
-        return _cell(s.mean_return if s else None, mark)
-
-    def paper(r: EnvResults, s: GroupStats | None, label: str) -> str:
-        value = paper_return(s.group.method, r.env) if s else None
-        if value is None or s is None:
+    def paper(r: EnvResults, s: GroupStats) -> str:
+        value = paper_return(s.group.method, r.env)
+        if value is None:
             return ""
         same = s.group.protocol.values() == PAPER_PROTOCOLS.get(r.env)
-        return _num(value) if same else f"({_num(value)})"
+        return f"{value:.2f}" if same else f"({value:.2f})"
 
-    return _wide_table(results, [("{env}", ours), ("paper", paper)])
+    return _wide_table(
+        results, [("{env}", lambda r, s: _cell(s.mean_return, mark)), ("paper", paper)]
+    )
 
 
 def _jumpstart_final_table(results: Sequence[EnvResults]) -> str:
     mark = _varied_seeds(results)
-
-    def jumpstart(r: EnvResults, s: GroupStats | None, label: str) -> str:
-        return _cell(s.jumpstart if s else None, mark)
-
-    def final(r: EnvResults, s: GroupStats | None, label: str) -> str:
-        return _cell(s.final if s else None, mark)
-
-    return _wide_table(results, [("{env} jumpstart", jumpstart), ("{env} final", final)])
+    return _wide_table(results, [("{env} jumpstart", lambda r, s: _cell(s.jumpstart, mark)),
+                                 ("{env} final", lambda r, s: _cell(s.final, mark))])  # fmt: skip
 
 
 def _time_table(results: Sequence[EnvResults]) -> str:
     mark = _varied_seeds(results)
 
-    def time(r: EnvResults, s: GroupStats | None, label: str) -> str:
-        return _cell(r.time_to_threshold[label] if s else None, mark, digits=1)
+    def time(r: EnvResults, s: GroupStats) -> str:
+        return _cell(r.time_to_threshold[s.group.label], mark, digits=1)
 
     return _wide_table(results, [("{env}", time)])
 
@@ -211,17 +188,14 @@ def _identical_note(results: Sequence[EnvResults]) -> str:
     """Names the rows of one environment whose runs gave identical returns, run for run: in a
     figure their lines lie one on the other, and in a table their numbers are equal, which a
     reader would otherwise take for a slip."""
-    notes = []
-    for r in results:
-        stats = list(r.stats)
-        for i, a in enumerate(stats):
-            for b in stats[i + 1 :]:
-                ra, rb = a.group.runs, b.group.runs
-                if len(ra) == len(rb) and all(
-                    np.array_equal(x.returns, y.returns, equal_nan=True)
-                    for x, y in zip(ra, rb, strict=True)
-                ):
-                    notes.append(f"{a.group.label} and {b.group.label} on {env_title(r.env)}")
+    notes = [
+        f"{a.group.label} and {b.group.label} on {env_title(r.env)}"
+        for r in results
+        for a, b in itertools.combinations(r.stats, 2)
+        if len(a.group.runs) == len(b.group.runs)
+        and all(np.array_equal(x.returns, y.returns, equal_nan=True)
+                for x, y in zip(a.group.runs, b.group.runs, strict=True))
+    ]  # fmt: skip
     if not notes:
         return ""
     return (
@@ -267,43 +241,35 @@ def results_markdown(results: Sequence[EnvResults]) -> str:
     return "\n\n".join(sections) + "\n"
 
 
-def _seeds_text(stats: GroupStats) -> str:
-    return ";".join(map(str, stats.group.seeds))
-
-
-def _protocol_cells(stats: GroupStats) -> dict[str, int | None]:
-    return protocol_cells(stats.group.protocol, stats.group.n)
+def _row_names(result: EnvResults, stats: GroupStats) -> dict[str, Any]:
+    """The columns that name a CSV row: method variant, method, env, protocol, ``n``, seeds."""
+    g = stats.group
+    return {"method": g.label, "method_name": g.method, "env": result.env,
+            **protocol_cells(g.protocol, g.n), "seeds": ";".join(map(str, g.seeds))}  # fmt: skip
 
 
 def results_rows(results: Sequence[EnvResults]) -> list[dict[str, Any]]:
     """``table.csv``: one row per method variant, environment and protocol."""
-    rows = []
-    for r in results:
-        for s in r.stats:
-            time = r.time_to_threshold[s.group.label]
-            rows.append(
-                {
-                    "method": s.group.label,
-                    "method_name": s.group.method,
-                    "env": r.env,
-                    **_protocol_cells(s),
-                    "seeds": _seeds_text(s),
-                    "se_over": s.mean_return.over,
-                    "mean_return": s.mean_return.value,
-                    "se_return": s.mean_return.se,
-                    "jumpstart_return": s.jumpstart.value,
-                    "se_jumpstart_return": s.jumpstart.se,
-                    "final_return": s.final.value,
-                    "se_final_return": s.final.se,
-                    "threshold": r.threshold.value,
-                    "time_to_threshold": time.value,
-                    "se_time_to_threshold": time.se,
-                    "paper_return": paper_return(s.group.method, r.env),
-                    "paper_table": paper_table_name(r.env),
-                    "runs": ";".join(str(run.path) for run in s.group.runs),
-                }
-            )
-    return rows
+    return [
+        {
+            **_row_names(r, s),
+            "se_over": s.mean_return.over,
+            "mean_return": s.mean_return.value,
+            "se_return": s.mean_return.se,
+            "jumpstart_return": s.jumpstart.value,
+            "se_jumpstart_return": s.jumpstart.se,
+            "final_return": s.final.value,
+            "se_final_return": s.final.se,
+            "threshold": r.threshold.value,
+            "time_to_threshold": r.time_to_threshold[s.group.label].value,
+            "se_time_to_threshold": r.time_to_threshold[s.group.label].se,
+            "paper_return": paper_return(s.group.method, r.env),
+            "paper_table": paper_table_name(r.env),
+            "runs": ";".join(str(run.path) for run in s.group.runs),
+        }
+        for r in results
+        for s in r.stats
+    ]
 
 
 def _cluster_stats(results: Sequence[EnvResults]) -> list[tuple[EnvResults, GroupStats, float]]:
@@ -329,15 +295,15 @@ def _clusters_text(stats: GroupStats) -> str:
 
 def clusters_markdown(results: Sequence[EnvResults]) -> str:
     """``clusters.md``: the number of clusters each run ended with, and its mean return."""
-    header = ["method", "environment", "protocol", "n", "seeds", "clusters L", "mean return",
-              "paper L"]  # fmt: skip
-    rows = [
-        [s.group.label, env_title(r.env), s.group.protocol.short(), str(s.group.n),
-         ", ".join(map(str, s.group.seeds)), _clusters_text(s), _pm(s.mean_return),
-         str(paper_num_clusters(r.env) or "")]
-        for r, s, _ in _cluster_stats(results)
-    ]  # fmt: skip
-    if not rows:
+    rows = pd.DataFrame(
+        [[s.group.label, env_title(r.env), s.group.protocol.short(), str(s.group.n),
+          ", ".join(map(str, s.group.seeds)), _clusters_text(s), _pm(s.mean_return),
+          str(paper_num_clusters(r.env) or "")]
+         for r, s, _ in _cluster_stats(results)],
+        columns=["method", "environment", "protocol", "n", "seeds", "clusters L", "mean return",
+                 "paper L"],
+    )  # fmt: skip
+    if rows.empty:
         return "## Clusters\n\nNo run with clusters (LLIRL) or CA in the report.\n"
     note = (
         f"protocol: {SHORT_MEANING}; n: the seeds of the row. "
@@ -346,7 +312,7 @@ def clusters_markdown(results: Sequence[EnvResults]) -> str:
         f"Mean return ± as in `table.md`. paper L: the clusters LLIRL found in {CITATION} "
         "(captions of Tables 2 and 4; Table 3 finds 4 to 6 clusters suffice on navigation)."
     )
-    return "\n\n".join(["## Clusters", _markdown(header, rows, left=3), note]) + "\n"
+    return "\n\n".join(["## Clusters", markdown(rows, left=3), note]) + "\n"
 
 
 #: The columns of ``clusters.csv`` (written even when no row has clusters).
@@ -360,11 +326,7 @@ def clusters_rows(results: Sequence[EnvResults]) -> list[dict[str, Any]]:
     """``clusters.csv``: one row per method variant with clusters and environment."""
     return [
         {
-            "method": s.group.label,
-            "method_name": s.group.method,
-            "env": r.env,
-            **_protocol_cells(s),
-            "seeds": _seeds_text(s),
+            **_row_names(r, s),
             "num_clusters": mean,
             "num_clusters_per_seed": ";".join(map(str, s.num_clusters or [1])),
             "mean_return": s.mean_return.value,
@@ -377,14 +339,11 @@ def clusters_rows(results: Sequence[EnvResults]) -> list[dict[str, Any]]:
 
 
 def csv_text(rows: Sequence[dict[str, Any]], columns: Sequence[str] | None = None) -> str:
-    """Rows as CSV text with ``\\n`` line ends, floats written in full (``repr``)."""
-    buf = io.StringIO()
-    fields = list(columns) if columns is not None else list(rows[0]) if rows else []
-    writer = csv.DictWriter(buf, fieldnames=fields, lineterminator="\n")
-    writer.writeheader()
-    for row in rows:
-        writer.writerow({k: "" if row.get(k) is None else row[k] for k in fields})
-    return buf.getvalue()
+    """Rows as CSV text with ``\\n`` line ends, floats written in full (``repr``), a missing or
+    ``None`` value as an empty field. ``object`` columns keep integers integers beside blanks."""
+    frame = pd.DataFrame(list(rows), columns=None if columns is None else list(columns),
+                         dtype=object)  # fmt: skip
+    return str(frame.to_csv(index=False, lineterminator="\n"))
 
 
 def write_text(path: Path, text: str) -> Path:
