@@ -4,11 +4,6 @@ env:
   robot: ant
   horizon: 100
   velocity_range: null
-  model: gr
-  explore_episodes: 3
-  explore: null
-  noise_dof: null
-  prior_precision: null
 method:
   _target_: llirl.methods.LLIRL
   name: llirl
@@ -17,20 +12,26 @@ method:
     _partial_: true
     num_features: 256
     lengthscale: null
-    prior_precision: null
+    prior_precision: auto
     min_sigma: 0.05
-    noise_dof: null
+    noise_dof: auto
+    resolution: 0.15
+    resolution_clusters: 4
+    distance: joint
+    candidates: 64
   zeta: 1.0e-09
   normalise: true
   likelihood: ess
   temperature: 1.0
   hard_counts: false
   window: 1
-  model: null
-  explore_episodes: null
-  explore: null
+  model: auto
+  state_change: true
+  explore_episodes: auto
+  explore: auto
   new_policy_init: from_best
   start: compare
+  start_margin: 1.0
   keep_optimizer_state: true
   shared: []
   graft:
@@ -55,7 +56,7 @@ learner:
     _target_: torch.optim.Adam
     lr: 0.001
 logger:
-  _target_: torchrl.record.loggers.CSVLogger
+  _target_: llirl.trainer.csv_logger.HeaderCSVLogger
   exp_name: logs
 seed: 0
 device: cpu
@@ -73,6 +74,7 @@ schedule:
 eval:
   every: 10
   probe: 5
+  tasks: 50
   episodes: null
 train:
   iterations: 500
@@ -86,4 +88,4 @@ checkpoint:
   keep: 2
 progress: false
 resume: false
-bench: null
+overwrite: false
