@@ -3,21 +3,19 @@
 from __future__ import annotations
 
 import re
-import subprocess
-import sys
 
 import pytest
 
+from tests.commands import run_python_m
 from tests.conftest import ROOT
 
 
 def test_bench_prints_every_timing(tmp_path):
-    proc = subprocess.run(
-        [sys.executable, "-m", "pipelines.bench", "bench.rounds=1", "bench.iterations=1",
-         "bench.inference_periods=2", "bench.baseline_iterations=1", "train.episodes=4",
-         "bench.locomotion=[halfcheetah]", "bench.locomotion_rounds=1", "bench.ppo_iterations=1"],
-        cwd=tmp_path, env={"PYTHONPATH": str(ROOT), "PATH": ""}, capture_output=True, text=True,
-        timeout=600,
+    proc = run_python_m(
+        "pipelines.bench", "bench.rounds=1", "bench.iterations=1", "bench.inference_periods=2",
+        "bench.baseline_iterations=1", "train.episodes=4", "bench.locomotion=[halfcheetah]",
+        "bench.locomotion_rounds=1", "bench.ppo_iterations=1",
+        cwd=tmp_path, env={"PYTHONPATH": str(ROOT), "PATH": ""}, timeout=600,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     out = proc.stdout
@@ -45,9 +43,8 @@ def test_a_bad_bench_setting_is_refused_in_one_line(arg, said):
 
 
 def test_the_bench_command_refuses_before_any_timing(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "pipelines.bench", "bench.iteratons=3"],
-                          cwd=tmp_path, env={"PYTHONPATH": str(ROOT), "PATH": ""},
-                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    proc = run_python_m("pipelines.bench", "bench.iteratons=3", cwd=tmp_path,
+                        env={"PYTHONPATH": str(ROOT), "PATH": ""}, timeout=120)  # fmt: skip
     assert proc.returncode == 1 and "Traceback" not in proc.stderr
     assert "error: bench.iteratons: no such setting" in proc.stderr
     assert list(tmp_path.iterdir()) == []

@@ -11,15 +11,13 @@ import numpy as np
 import pytest
 
 from llirl.methods.registry import METHODS
+from tests.commands import run_python_m
 from tests.conftest import ROOT, TINY
 
 
 def lifelong(*args: str, timeout: int = 120) -> subprocess.CompletedProcess:
     env = {**os.environ, "HYDRA_FULL_ERROR": "0"}
-    return subprocess.run(
-        [sys.executable, "-m", "pipelines.lifelong", *args],
-        cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout,
-    )  # fmt: skip
+    return run_python_m("pipelines.lifelong", *args, env=env, timeout=timeout)
 
 
 def test_command_writes_the_contract_files(tmp_path):

@@ -4,8 +4,6 @@ multi-seed statistics."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -23,7 +21,8 @@ from llirl.report.continual import (
     revisit_gain,
 )
 from llirl.trainer import build_run
-from tests.conftest import ROOT, TINY, compose_config
+from tests.commands import run_python_m
+from tests.conftest import TINY, compose_config
 
 # ------------------------------------------------------------------------------- generators
 
@@ -95,11 +94,8 @@ def test_bad_schedule_settings_are_refused_naming_them(tmp_path, override, key):
 
 def test_a_bad_schedule_setting_exits_2_naming_it(tmp_path):
     """The command's side of the refusals above: exit status 2, the setting named."""
-    proc = subprocess.run(
-        [sys.executable, "-m", "pipelines.lifelong", *TINY, "schedule=recurring",
-         "schedule.kind=zigzag", f"hydra.run.dir={tmp_path}"],
-        cwd=ROOT, capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+    proc = run_python_m("pipelines.lifelong", *TINY, "schedule=recurring", "schedule.kind=zigzag",
+                        f"hydra.run.dir={tmp_path}", timeout=120)  # fmt: skip
     assert proc.returncode == 2, proc.stderr[-2000:]
     assert "schedule.kind" in proc.stderr
 

@@ -107,15 +107,9 @@ def test_a_run_directory_is_not_replaced_unless_asked(tmp_path):
 
 
 def test_the_report_command_refuses_an_unknown_key_in_one_line(tmp_path):
-    import subprocess
-    import sys
+    from tests.commands import run_python_m
 
-    from tests.conftest import ROOT
-
-    proc = subprocess.run(
-        [sys.executable, "-m", "pipelines.report", f"runs={tmp_path}", "bootstrp=3"],
-        cwd=ROOT, capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+    proc = run_python_m("pipelines.report", f"runs={tmp_path}", "bootstrp=3", timeout=120)
     assert proc.returncode == 2
     assert proc.stderr.strip() == "error: bootstrp: no such setting; did you mean bootstrap?"
 

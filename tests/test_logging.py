@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -13,6 +11,7 @@ from llirl.errors import RunInterrupted
 from llirl.periods import metrics as names
 from llirl.periods.metrics import METRICS, flat_hparams
 from llirl.trainer import build_run
+from tests.commands import run_python_m
 from tests.conftest import ROOT, compose_config
 
 PERIODS, ITERATIONS = 2, 3
@@ -168,11 +167,9 @@ def wandb_env(tmp_path: Path) -> dict[str, str]:
 def test_wandb_offline_run_writes_its_files_under_the_run_dir(tmp_path):
     pytest.importorskip("wandb")
     run_dir = tmp_path / "run"
-    proc = subprocess.run(
-        [sys.executable, "-m", "pipelines.lifelong", *RUN, "logger=wandb",
-         "logger.group=tests", "logger.tags=[tiny]", f"hydra.run.dir={run_dir}"],
-        cwd=ROOT, env=wandb_env(tmp_path), capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
+    proc = run_python_m("pipelines.lifelong", *RUN, "logger=wandb", "logger.group=tests",
+                        "logger.tags=[tiny]", f"hydra.run.dir={run_dir}", env=wandb_env(tmp_path),
+                        timeout=300)  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     offline = list((run_dir / "wandb").glob("offline-run-*"))
     assert len(offline) == 1

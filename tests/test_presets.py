@@ -5,8 +5,6 @@ from __future__ import annotations
 import itertools
 import json
 import os
-import subprocess
-import sys
 
 import pytest
 from hydra import compose, initialize_config_dir
@@ -15,7 +13,8 @@ from omegaconf import DictConfig, OmegaConf
 from llirl.commandline import group_options
 from llirl.config import validate_run_config
 from llirl.methods.registry import METHODS
-from tests.conftest import CONF, ROOT
+from tests.commands import run_python_m
+from tests.conftest import CONF
 
 PRESETS = group_options(CONF, "experiment")
 PAPER = {"paper_nav_goal": "navigation/goal", "paper_nav_puddle": "navigation/puddle",
@@ -96,12 +95,10 @@ def test_cluster_study_sweeps_zeta_from_one_cluster_up():
 
 def test_a_preset_sweep_runs_into_named_folders(tmp_path):
     """The paper preset's sweep, shrunk: runs land in ``<sweep dir>/<method>/seed_<seed>``."""
-    proc = subprocess.run(
-        [sys.executable, "-m", "pipelines.lifelong", "-m", "+experiment=paper_nav_goal",
-         "method=ca,llirl", "seed=0,1", "schedule.num_periods=1", "train.iterations=2",
-         "train.episodes=2", "logger=none", f"hydra.sweep.dir={tmp_path}"],
-        cwd=ROOT, env={**os.environ, "HYDRA_FULL_ERROR": "0"}, capture_output=True, text=True,
-        timeout=300,
+    proc = run_python_m(
+        "pipelines.lifelong", "-m", "+experiment=paper_nav_goal", "method=ca,llirl", "seed=0,1",
+        "schedule.num_periods=1", "train.iterations=2", "train.episodes=2", "logger=none",
+        f"hydra.sweep.dir={tmp_path}", env={**os.environ, "HYDRA_FULL_ERROR": "0"}, timeout=300,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     for method, seed in itertools.product(["ca", "llirl"], [0, 1]):
@@ -111,11 +108,8 @@ def test_a_preset_sweep_runs_into_named_folders(tmp_path):
 
 
 def test_unknown_preset_lists_the_presets(tmp_path):
-    proc = subprocess.run(
-        [sys.executable, "-m", "pipelines.lifelong", "+experiment=paper_nav_typo",
-         f"hydra.run.dir={tmp_path}"],
-        cwd=ROOT, capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+    proc = run_python_m("pipelines.lifelong", "+experiment=paper_nav_typo",
+                        f"hydra.run.dir={tmp_path}", timeout=120)  # fmt: skip
     assert proc.returncode == 2
     assert "experiment" in proc.stderr and "paper_nav_typo" in proc.stderr
     assert all(p in proc.stderr for p in PRESETS)

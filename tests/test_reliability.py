@@ -35,6 +35,7 @@ from llirl.trainer.checkpoint import (
 )
 from llirl.trainer.lifelong import RunPersister
 from llirl.trainer.packs import pack_paths
+from tests.commands import run_python_m
 from tests.conftest import ROOT, compose_config
 
 #: A four-period run of a few seconds, CSV logs included (to check that no row is duplicated).
@@ -103,8 +104,7 @@ def cli(*args: str, cache: Path | None = None, **kwargs: Any) -> subprocess.Comp
     env = {**os.environ, "HYDRA_FULL_ERROR": "1"}
     if cache is not None:
         env["LLIRL_CACHE_DIR"] = str(cache)
-    return subprocess.run([sys.executable, "-m", "pipelines.lifelong", *args], cwd=ROOT, env=env,
-                          capture_output=True, text=True, timeout=300, **kwargs)  # fmt: skip
+    return run_python_m("pipelines.lifelong", *args, env=env, timeout=300, **kwargs)
 
 
 def comparable(run_dir: Path) -> tuple[np.ndarray, dict, dict[str, list[str]]]:
@@ -282,7 +282,7 @@ def test_atomic_writes_give_the_mode_open_gives(tmp_path, umask, mode):
 def test_every_file_of_a_run_follows_the_umask(tmp_path):
     run_dir = tmp_path / "run"
     proc = cli(*RUN, "eval.every=2", f"hydra.run.dir={run_dir}",
-               preexec_fn=lambda: os.umask(0o027))  # fmt: skip
+               umask=0o027)  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     files = {p.relative_to(run_dir).as_posix(): p.stat().st_mode & 0o777
              for p in run_dir.rglob("*") if p.is_file()}  # fmt: skip

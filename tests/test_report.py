@@ -6,8 +6,6 @@ import csv
 import json
 import logging
 import os
-import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +19,7 @@ from llirl.report.groups import MAX_SLUG, RunGroup, slug
 from llirl.report.protocol import PROTOCOL_COLUMNS, Protocol, pooled_protocol, run_protocol
 from llirl.report.runs import load_run
 from llirl.report.stats import bootstrap_band, generator, iterations_to_threshold
+from tests.commands import run_python_m
 from tests.conftest import ROOT, compose_config
 
 #: Four periods of three iterations: period means -2, -4, 0, -6; mean -3; se sqrt(20/3)/2.
@@ -337,15 +336,14 @@ def test_iterations_to_threshold_counts_never_as_iterations(tmp_path):
 def test_command_line_writes_only_the_report(tmp_path):
     make_run(tmp_path / "runs", "ca")
     env = {**os.environ, "PYTHONPATH": str(ROOT), "HYDRA_FULL_ERROR": "0"}
-    command = [sys.executable, "-m", "pipelines.report", "runs=[runs]", "out=rep", "bootstrap=50"]
-    proc = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True,
-                          timeout=120)  # fmt: skip
+    command = ["pipelines.report", "runs=[runs]", "out=rep", "bootstrap=50"]
+    proc = run_python_m(*command, cwd=tmp_path, env=env, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert "| ca |" in proc.stdout and "-33.82" in proc.stdout
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rep", "runs"]  # no Hydra folders
     assert (tmp_path / "rep" / "curves_navigation_goal.svg").is_file()
-    bad = [sys.executable, "-m", "pipelines.report", "runs=missing", "out=bad"]
-    proc = subprocess.run(bad, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    proc = run_python_m("pipelines.report", "runs=missing", "out=bad", cwd=tmp_path, env=env,
+                        timeout=120)  # fmt: skip
     assert proc.returncode == 2 and "runs: missing does not exist" in proc.stderr
     assert not (tmp_path / "bad").exists()
 

@@ -6,7 +6,6 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -21,6 +20,7 @@ from llirl.rundir import PRETRAIN_FILE
 from llirl.storage import read_verified
 from llirl.trainer import build_run
 from llirl.trainer.checkpoint import load_checkpoint
+from tests.commands import Command, python_m
 from tests.conftest import ROOT, compose_config
 
 RUN = ["schedule.num_periods=4", "train.iterations=12", "train.episodes=8", "progress=false",
@@ -39,12 +39,9 @@ METHOD = {name: [f"method={name}"] for name in METHODS} | {
 }
 
 
-def start(run_dir: Path, *extra: str) -> subprocess.Popen:
+def start(run_dir: Path, *extra: str) -> Command:
     env = {**os.environ, "LLIRL_CACHE_DIR": str(run_dir.parent / "cache")}
-    return subprocess.Popen(
-        [sys.executable, "-m", "pipelines.lifelong", *RUN, *extra, f"hydra.run.dir={run_dir}"],
-        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
+    return python_m("pipelines.lifelong", *RUN, *extra, f"hydra.run.dir={run_dir}", env=env)
 
 
 def periods_done(run_dir: Path) -> int:
@@ -54,7 +51,7 @@ def periods_done(run_dir: Path) -> int:
         return -1
 
 
-def wait_for(test, proc: subprocess.Popen, timeout: float = 120.0) -> None:
+def wait_for(test, proc: Command, timeout: float = 120.0) -> None:
     end = time.monotonic() + timeout
     while not test():
         if proc.poll() is not None:
