@@ -6,7 +6,10 @@ each command imports its own code, as a fresh interpreter does) and waits for re
 it forks a child that becomes the command as ``python -m`` makes it: its own working directory,
 environment, ``sys.path``, standard streams (files), umask, the module run as ``__main__`` by
 :mod:`runpy`, its exit status the command's. The child is a real process: signals sent to its pid
-reach the command. :mod:`tests.commands` is the other side.
+reach the command. It ends as the interpreter ends (non-daemon threads joined, ``atexit``
+handlers run, streams flushed, unreachable objects collected) but without tearing down every
+module one by one, which takes about 1.3 s with torch loaded and changes nothing a command
+writes. :mod:`tests.commands` is the other side.
 
 Protocol: one JSON object per line on stdin (``id``, ``module``, ``argv``, ``cwd``, ``env``,
 ``out``, ``err``, ``umask``, ``new_session``); on stdout ``pid <id> <pid>`` once the child
@@ -16,13 +19,17 @@ negative signal number for a signal). The server ends when stdin closes.
 
 from __future__ import annotations
 
+import atexit
+import gc
 import importlib
 import json
 import os
 import random
 import runpy
 import select
+import signal
 import sys
+import threading
 from typing import Any
 
 #: What the server imports once: what every command imports, none of it this project's and none
@@ -121,6 +128,38 @@ def become(request: dict[str, Any]) -> None:
     np.random.seed()
 
 
+def _exit_code(code: object) -> int:
+    """The exit status ``raise SystemExit(code)`` gives a Python process."""
+    if code is None:
+        return 0
+    if isinstance(code, int):
+        return code
+    print(code, file=sys.stderr)
+    return 1
+
+
+def run(module: str) -> None:
+    """Runs ``module`` as ``python -m`` does and ends the process with its exit status."""
+    interrupted = False
+    try:
+        runpy.run_module(module, run_name="__main__", alter_sys=True)
+        code = 0
+    except SystemExit as stop:
+        code = _exit_code(stop.code)
+    except BaseException as error:  # as the interpreter reports an uncaught one
+        sys.excepthook(type(error), error, error.__traceback__)
+        interrupted, code = isinstance(error, KeyboardInterrupt), 1
+    threading._shutdown()  # type: ignore[attr-defined]
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        stream.flush()
+    gc.collect()
+    if interrupted:  # Python ends on an uncaught KeyboardInterrupt by the signal itself
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        os.kill(os.getpid(), signal.SIGINT)
+    os._exit(code)
+
+
 def main() -> None:
     for name in PRELOAD:
         importlib.import_module(name)
@@ -128,7 +167,7 @@ def main() -> None:
     if request is None:
         return
     become(request)
-    runpy.run_module(request["module"], run_name="__main__", alter_sys=True)
+    run(request["module"])
 
 
 if __name__ == "__main__":
