@@ -5,7 +5,8 @@
 ``communicate``, ``send_signal``, ``kill``, ``returncode``, ``stdout.read()``,
 ``stderr.read()``), and ``run_python_m`` is ``subprocess.run(..., capture_output=True,
 text=True)``. The process is forked from :mod:`tests.zygote`, which has imported torch, torchrl
-and Hydra once per test worker, so a command costs its own work and not 5 s of imports. What a
+and Hydra once per test worker, so a command costs its own work and not 5 s of imports;
+``python_m(None, *args, script=path)`` is ``python path *args``. What a
 command sees is what ``python -m`` gives it (module as ``__main__``, argv, working directory,
 environment, ``sys.path``, streams, exit status); tests of what a fresh interpreter imports use
 :mod:`subprocess` directly.
@@ -139,8 +140,9 @@ class Command:
 
 
 def python_m(
-    module: str,
+    module: str | None,
     *args: str,
+    script: Path | str | None = None,
     cwd: Path | str = ROOT,
     env: Mapping[str, str] | None = None,
     umask: int | None = None,
@@ -150,16 +152,18 @@ def python_m(
     server = _server()
     out, err = (Path(tempfile.mkstemp(dir=server.outputs, suffix=s)[1]) for s in (".out", ".err"))
     request = {
-        "module": module, "argv": list(args), "cwd": str(cwd),
+        "module": module, "script": None if script is None else str(script),
+        "argv": list(args), "cwd": str(cwd),
         "env": dict(os.environ if env is None else env), "out": str(out), "err": str(err),
         "umask": umask, "new_session": start_new_session,
     }  # fmt: skip
     request_id, pid = server.start(request)
-    return Command([sys.executable, "-m", module, *args], request_id, pid, out, err)
+    command = [str(script)] if script is not None else ["-m", str(module)]
+    return Command([sys.executable, *command, *args], request_id, pid, out, err)
 
 
 def run_python_m(
-    module: str, *args: str, timeout: float | None = None, **kwargs
+    module: str | None, *args: str, timeout: float | None = None, **kwargs
 ) -> subprocess.CompletedProcess:
     """Runs ``python -m module *args`` to its end: ``subprocess.run`` with ``capture_output``
     and ``text``; on a timeout the command is killed and :class:`subprocess.TimeoutExpired`

@@ -1,20 +1,20 @@
 """A process that imports the heavy third-party packages once and forks one child per command.
 
 Every ``python -m pipelines.lifelong ...`` a test runs would spend about 5 of its 7 seconds
-importing torch, tensordict, torchrl and Hydra. This server imports them (never this project:
-each command imports its own code, as a fresh interpreter does) and waits for requests. For each
-it forks a child that becomes the command as ``python -m`` makes it: its own working directory,
-environment, ``sys.path``, standard streams (files), umask, the module run as ``__main__`` by
-:mod:`runpy`, its exit status the command's. The child is a real process: signals sent to its pid
-reach the command. It ends as the interpreter ends (non-daemon threads joined, ``atexit``
-handlers run, streams flushed, unreachable objects collected) but without tearing down every
-module one by one, which takes about 1.3 s with torch loaded and changes nothing a command
-writes. :mod:`tests.commands` is the other side.
+importing torch, tensordict, torchrl and Hydra. This server imports them (never this project: each
+command imports its own code, as a fresh interpreter does) and waits for requests. For each it forks
+a child that becomes the command as ``python -m module`` (or ``python script.py``) makes it: its own
+working directory, environment, ``sys.path``, standard streams (files), umask, the module (or
+script) run as ``__main__`` by :mod:`runpy`, its exit status the command's. The child is a real
+process: signals sent to its pid reach the command. It ends as the interpreter ends (non-daemon
+threads joined, ``atexit`` handlers run, streams flushed, unreachable objects collected) but without
+tearing down every module one by one, which takes about 1.3 s with torch loaded and changes nothing
+a command writes. :mod:`tests.commands` is the other side.
 
-Protocol: one JSON object per line on stdin (``id``, ``module``, ``argv``, ``cwd``, ``env``,
-``out``, ``err``, ``umask``, ``new_session``); on stdout ``pid <id> <pid>`` once the child
-exists and ``exit <id> <code>`` when it ends (``code`` as :mod:`subprocess` gives it: the
-negative signal number for a signal). The server ends when stdin closes.
+Protocol: one JSON object per line on stdin (``id``, ``module`` or ``script``, ``argv``, ``cwd``,
+``env``, ``out``, ``err``, ``umask``, ``new_session``); on stdout ``pid <id> <pid>`` once the child
+exists and ``exit <id> <code>`` when it ends (``code`` as :mod:`subprocess` gives it: the negative
+signal number for a signal). The server ends when stdin closes.
 """
 
 from __future__ import annotations
@@ -94,13 +94,14 @@ def serve() -> dict[str, Any] | None:
     return None
 
 
-def _python_path(cwd: str, env: dict[str, str]) -> list[str]:
-    """``sys.path`` as a fresh ``python -m`` in ``cwd`` with ``env`` would have it: the working
-    directory, then ``PYTHONPATH``, then the interpreter's own entries."""
+def _python_path(first: str, env: dict[str, str]) -> list[str]:
+    """``sys.path`` as a fresh interpreter with ``env`` would have it: ``first`` (the working
+    directory for ``-m``, the script's directory for a script), then ``PYTHONPATH``, then the
+    interpreter's own entries."""
     own = [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
     base = [p for p in sys.path[1:] if p not in own]
     given = [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
-    return [cwd, *given, *base]
+    return [first, *given, *base]
 
 
 def become(request: dict[str, Any]) -> None:
@@ -110,7 +111,9 @@ def become(request: dict[str, Any]) -> None:
     if request.get("umask") is not None:
         os.umask(request["umask"])
     os.chdir(request["cwd"])
-    sys.path[:] = _python_path(request["cwd"], request["env"])
+    script = request.get("script")
+    first = os.path.dirname(os.path.abspath(script)) if script else request["cwd"]
+    sys.path[:] = _python_path(first, request["env"])
     os.environ.clear()
     os.environ.update(request["env"])
     streams = [
@@ -121,7 +124,7 @@ def become(request: dict[str, Any]) -> None:
     for target, fd in enumerate(streams):
         os.dup2(fd, target)
         os.close(fd)
-    sys.argv = [request["module"], *request["argv"]]  # runpy puts the module's path first
+    sys.argv = [script or request["module"], *request["argv"]]  # runpy sets a module's path
     random.seed()  # a fresh interpreter draws these from the OS, not from the server's state
     import numpy as np
 
@@ -138,11 +141,15 @@ def _exit_code(code: object) -> int:
     return 1
 
 
-def run(module: str) -> None:
-    """Runs ``module`` as ``python -m`` does and ends the process with its exit status."""
+def run(module: str | None, script: str | None) -> None:
+    """Runs ``module`` as ``python -m`` does (or ``script`` as ``python script``) and ends the
+    process with its exit status."""
     interrupted = False
     try:
-        runpy.run_module(module, run_name="__main__", alter_sys=True)
+        if script is not None:
+            runpy.run_path(script, run_name="__main__")
+        else:
+            runpy.run_module(str(module), run_name="__main__", alter_sys=True)
         code = 0
     except SystemExit as stop:
         code = _exit_code(stop.code)
@@ -167,7 +174,7 @@ def main() -> None:
     if request is None:
         return
     become(request)
-    run(request["module"])
+    run(request.get("module"), request.get("script"))
 
 
 if __name__ == "__main__":
