@@ -50,4 +50,4 @@ hydra:
     dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
   sweep:
     dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
-    subdir: ${hydra.job.override_dirname}
+    subdir: ${folder_name:${hydra.job.override_dirname}}  # env=navigation/goal: env-navigation.goal

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from typing import Any, Optional, Union
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import MISSING
+from omegaconf import MISSING, OmegaConf
 
 from llirl.choices import SequenceSpec
 
@@ -312,4 +312,13 @@ def register_schemas() -> None:
     cs.store(group="logger", name="wandb_schema", node=WandbLoggerSchema)
 
 
+def folder_name(text: str) -> str:
+    """``text`` as one folder's name: ``/`` (of a group choice such as ``env=navigation/goal``)
+    becomes ``.``, so that a sweep's job folder is ``env-navigation.goal_seed-0`` and not a
+    folder ``env-navigation`` holding ``goal_seed-0``. The ``folder_name`` resolver of
+    ``conf/config.yaml``'s ``hydra.sweep.subdir``."""
+    return text.replace("/", ".")
+
+
 register_schemas()
+OmegaConf.register_new_resolver("folder_name", folder_name, replace=True)

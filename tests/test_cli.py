@@ -56,10 +56,11 @@ def test_bad_value_exits_nonzero_naming_the_setting(tmp_path):
 
 
 def test_multirun_over_seeds(tmp_path):
-    proc = lifelong("-m", *TINY, "seed=0,1", f"hydra.sweep.dir={tmp_path}", "progress=false")
+    proc = lifelong("-m", *TINY, "env=navigation/goal", "seed=0,1", f"hydra.sweep.dir={tmp_path}",
+                    "progress=false")  # fmt: skip
     assert proc.returncode == 0, proc.stderr
-    jobs = [f"logger-none_schedule.num_periods-2_seed-{i}_train.episodes-4_train.iterations-3"
-            for i in (0, 1)]  # fmt: skip
+    jobs = [f"env-navigation.goal_logger-none_schedule.num_periods-2_seed-{i}_train.episodes-4_"
+            "train.iterations-3" for i in (0, 1)]  # fmt: skip
     assert sorted(p.name for p in tmp_path.iterdir() if p.is_dir()) == jobs  # named by the grid
     summaries = [json.loads((tmp_path / job / "summary.json").read_text()) for job in jobs]
     assert [s["seed"] for s in summaries] == [0, 1]

@@ -14,7 +14,7 @@ a command writes. :mod:`tests.commands` is the other side.
 Protocol: one JSON object per line on stdin (``id``, ``module`` or ``script``, ``argv``, ``cwd``,
 ``env``, ``out``, ``err``, ``umask``, ``new_session``); on stdout ``pid <id> <pid>`` once the child
 exists and ``exit <id> <code>`` when it ends (``code`` as :mod:`subprocess` gives it: the negative
-signal number for a signal). The server ends when stdin closes.
+signal number for a signal). The server ends when stdin closes, killing any command still running.
 """
 
 from __future__ import annotations
@@ -90,6 +90,8 @@ def serve() -> dict[str, Any] | None:
                 return request
             children[pid] = request["id"]
             os.write(replies, f"pid {request['id']} {pid}\n".encode())
+    for pid in children:  # a command still running when its test session ended
+        os.kill(pid, signal.SIGKILL)
     _reap(children, replies, block=True)
     return None
 
