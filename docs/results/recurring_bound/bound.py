@@ -1,4 +1,4 @@
-"""How well can any clustering do on the jittered recurring locomotion sequences?
+"""How well can any clustering do on the jittered recurring sequences?
 
 The sequences of ``schedule=recurring schedule.num_tasks=K schedule.num_periods=16
 schedule.jitter=J`` (K = 3 and 4 sites, J = 1% and 2% of the target range, seeds 0-4), clustered
@@ -7,7 +7,9 @@ mean of its visits, as if the sites were known), and by an online rule that join
 the nearest cluster mean within a line (a fraction of the range) or opens a cluster, at every
 line from 1% to 20% of the range. Every velocity
 env draws its targets uniformly from its range, so the figures hold for Hopper, HalfCheetah and
-Ant alike.
+Ant alike. The same for navigation Type I's goals (uniform in a square of side 1, so the jitter
+is again 1% and 2% of the range; Euclidean distances): 3 sites over 12 periods and 4 over 16,
+seeds 0-5, with the line at LLIRL's, about 9.5% of the range on Type I.
 
     python docs/results/recurring_bound/bound.py
 """
@@ -19,28 +21,62 @@ from sklearn.metrics import adjusted_rand_score
 
 from llirl.choices import SequenceSpec
 from llirl.envs.sequences import generate_tasks
-from llirl.envs.tasks import UniformTaskSampler
+from llirl.envs.tasks import GoalTaskSampler, UniformTaskSampler
 from llirl.seeding import make_generator
 
 
 def online(values: np.ndarray, line: float) -> list[int]:
-    """Join the nearest cluster whose mean lies within ``line``, else open one."""
-    means: list[float] = []
+    """Join the nearest cluster whose mean lies within ``line``, else open one (``values``
+    ``[T]`` targets or ``[T, d]`` task vectors)."""
+    means: list[np.ndarray] = []
     counts: list[int] = []
     out: list[int] = []
-    for v in values:
+    for v in values.reshape(len(values), -1):
         if means:
-            d = np.abs(np.array(means) - v)
+            d = np.linalg.norm(np.array(means) - v, axis=1)
             j = int(d.argmin())
             if d[j] <= line:
                 counts[j] += 1
-                means[j] += (v - means[j]) / counts[j]
+                means[j] = means[j] + (v - means[j]) / counts[j]
                 out.append(j)
                 continue
-        means.append(float(v))
+        means.append(v.astype(np.float64))
         counts.append(1)
         out.append(len(means) - 1)
     return out
+
+
+def navigation() -> None:
+    """Type I: 3 sites over 12 periods and 4 over 16, jitter 1% and 2%, seeds 0-5."""
+    lines = np.round(np.arange(0.01, 0.2001, 0.005), 3)
+    for k, periods in ((3, 12), (4, 16)):
+        seqs = []
+        for jitter in (0.01, 0.02):
+            for seed in range(6):
+                spec = SequenceSpec(kind="recurring", num_tasks=k, jitter=jitter)
+                tasks, labels = generate_tasks(
+                    spec, GoalTaskSampler(), periods, make_generator(seed, "tasks")
+                )
+                assert labels is not None
+                seqs.append((tasks.numpy(), labels.numpy()))
+        sites = [np.stack([v[lab == i].mean(0) for i in range(k)]) for v, lab in seqs]
+        known = [
+            adjusted_rand_score(lab, np.linalg.norm(v[:, None] - c[None], axis=2).argmin(1))
+            for (v, lab), c in zip(seqs, sites, strict=True)
+        ]
+        scores = np.array([[adjusted_rand_score(lab, online(v, L)) for v, lab in seqs]
+                           for L in lines])  # fmt: skip
+        best = int(scores.mean(1).argmax())
+        gaps = sorted(
+            float(min(np.linalg.norm(c[i] - c[j]) for i in range(k) for j in range(i)))
+            for c in sites
+        )
+        at = scores[np.argmin(abs(lines - 0.095))]
+        print(f"Type I, {k} sites over {periods} periods ({len(seqs)} sequences): sites known "
+              f"{np.mean(known):.3f}; best line {lines[best]:.3f} of the range "
+              f"{scores[best].mean():.3f}; line 0.095 {at.mean():.3f} "
+              f"({int((at >= 0.9).sum())} of {len(at)} sequences at 0.9 or more)")  # fmt: skip
+        print(f"  closest two sites per sequence (fraction of the range): {np.round(gaps, 3)}")
 
 
 def main() -> None:
@@ -75,3 +111,4 @@ def main() -> None:
 
 if __name__ == "__main__":
     main()
+    navigation()
