@@ -19,6 +19,7 @@ import itertools
 import json
 import os
 import queue
+import shutil
 import signal
 import subprocess
 import sys
@@ -84,6 +85,7 @@ class _Zygote:
             self.proc.wait(timeout=30)
         except subprocess.TimeoutExpired:
             self.proc.kill()
+        shutil.rmtree(self.outputs, ignore_errors=True)  # the commands' captured streams
 
 
 _zygote: _Zygote | None = None
