@@ -494,6 +494,25 @@ def test_a_run_made_before_a_setting_existed_pools_with_its_default(tmp_path):
     assert row_of(built.clusters, "llirl")[3] == "2"  # n: both seeds in one row
 
 
+@pytest.mark.parametrize(("clusters", "rows"), [(3, 1), (4, 2)])
+def test_a_run_made_before_the_growing_resolution_pools_only_within_its_clusters(
+    tmp_path, clusters, rows
+):
+    """Before ``method.mixture.resolution_clusters`` the resolution was fixed; a run that never
+    passed the default's 3 clusters computed as the default does (one row), one of 4 did not."""
+    old = {"zeta": 1e-9, "mixture": {"resolution": 0.15, "distance": "joint"}}
+    new = {"zeta": 1e-9, "mixture": {"resolution": 0.15, "distance": "joint",
+                                     "resolution_clusters": 3}}  # fmt: skip
+    labels = list(range(1, clusters + 1))
+    make_run(tmp_path / "runs", "old", method="llirl", seed=0, method_settings=old,
+             num_clusters=clusters, assignments=labels)  # fmt: skip
+    make_run(tmp_path / "runs", "new", method="llirl", seed=1, method_settings=new,
+             num_clusters=clusters, assignments=labels)  # fmt: skip
+    _, built = report(tmp_path)
+    names = [line.strip("|").split("|")[0].strip() for line in built.clusters.splitlines()]
+    assert sum(name.startswith("llirl") for name in names) == rows
+
+
 @pytest.mark.parametrize(("resolution", "rows"), [(0.0, 1), (0.15, 2)])
 def test_a_run_made_before_the_joint_distance_pools_only_where_no_distance_was_read(
     tmp_path, resolution, rows

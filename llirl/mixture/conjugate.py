@@ -170,7 +170,7 @@ class EnvModelMixture(MixtureBase):
         min_sigma: float = 0.05,
         noise_dof: float | None = 4.0,
         resolution: float = 0.15,
-        resolution_clusters: int = 4,
+        resolution_clusters: int = 3,
         distance: DistanceRule = "joint",
         candidates: int = 64,
         normalise: bool = True,

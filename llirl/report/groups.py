@@ -90,6 +90,12 @@ def _ignored(key: str) -> bool:
     return any(key == k or key.startswith(k + ".") for k in IGNORED_SETTINGS)
 
 
+#: ``method.mixture.resolution_clusters``'s default (conf/method/mixture/conjugate.yaml; a test
+#: holds the two equal): past it a run's resolution grows, so a run of at most this many clusters
+#: made before the setting existed computed as the default does.
+RESOLUTION_CLUSTERS = 3
+
+
 def _at_most(limit: int, count: int | None, beyond: Any) -> Any:
     return limit if count is not None and count <= limit else beyond
 
@@ -113,9 +119,11 @@ BACKFILLED_SETTINGS: dict[str, Callable[[Run], Any]] = {
     "eval.tasks": lambda run: _at_most(
         50, run.summary.get("num_periods"), ADDED_SETTINGS["eval.tasks"]
     ),
-    # the resolution grows only past 4 clusters: a run that never had more computed alike
+    # the resolution grows only past the default's clusters: a run that never had more computed alike
     "method.mixture.resolution_clusters": lambda run: _at_most(
-        4, run.summary.get("num_clusters"), ADDED_SETTINGS["method.mixture.resolution_clusters"]
+        RESOLUTION_CLUSTERS,
+        run.summary.get("num_clusters"),
+        ADDED_SETTINGS["method.mixture.resolution_clusters"],
     ),
     # without a resolution no distance is read: such a run computed as the default does
     "method.mixture.distance": lambda run: (

@@ -19,7 +19,7 @@ noise_dof: auto               # Student-t noise with these degrees of freedom (s
 resolution: 0.15              # environments whose models differ by less than this fraction of the targets'
                               # spread (RMS over the explored inputs, the output that differs most) are one;
                               # above it the exact evidence judges; 0: the exact evidence alone (the paper's)
-resolution_clusters: 4        # past this many clusters the resolution grows with the library (r * L / this):
+resolution_clusters: 3        # past this many clusters the resolution grows with the library (r * L / this):
                               # fewer clusters on i.i.d. tasks, few-site revisits unchanged; 0: fixed
 distance: joint               # how far apart two environments lie: joint (how much one model fitted to both
                               # misfits each) or fits (the difference of their own fits, the previous rule)
