@@ -119,7 +119,7 @@ BACKFILLED_SETTINGS: dict[str, Callable[[Run], Any]] = {
     "eval.tasks": lambda run: _at_most(
         50, run.summary.get("num_periods"), ADDED_SETTINGS["eval.tasks"]
     ),
-    # the resolution grows only past the default's clusters: a run that never had more computed alike
+    # the resolution grows only past the default's clusters: a run with no more computed alike
     "method.mixture.resolution_clusters": lambda run: _at_most(
         RESOLUTION_CLUSTERS,
         run.summary.get("num_clusters"),
