@@ -126,9 +126,10 @@ class EnvModelMixture(MixtureBase):
             coarse enough for few i.i.d. clusters (0.45: 11) merges sites 0.2 apart, a third of
             the random three-site sequences; a resolution that grows only once the library is
             larger than the sites a sequence revisits serves both (the mixture alone, Type I:
-            ``L0 = 4`` gives 12.8 clusters for 50 goals and 0.92 adjusted Rand index on 3-4
-            jittered sites, against 0.91, and 0.89 on 6-10 sites, against 0.91). ``0``: a fixed
-            resolution (the previous default). Defaults to ``4``.
+            ``L0 = 3`` gives 11.0 clusters for 50 goals and 0.93 adjusted Rand index on 3-4
+            jittered sites, against 0.91 fixed; it costs sequences of 6-10 sites, 0.84 against
+            0.91, where ``L0 = 4`` gives 12.8 clusters, 0.92 and 0.89). ``0``: a fixed
+            resolution. Defaults to ``3``.
         candidates: with more clusters than this, the exact evidence (a Cholesky factor of
             an ``F x F`` matrix per cluster, most of an inference's cost) is computed for the
             ``candidates`` clusters nearest the period (:meth:`fit_distance`, a product per

@@ -1,0 +1,84 @@
+"""Stock gymnasium envs whose tasks recur, the mixture alone, one uniform episode a period.
+
+MountainCarContinuous-v0 (engine power 0.0015 / 0.003 / 0.0045, episodes of the env's own 999
+steps) and Pendulum-v1 (gravity 2 / 9.8 / 16, 200 steps), tasks in the order A B C B A C B C A,
+seeds 0-9: each period is one uniform-action episode, read by ``build_windows(..., "g2")`` and
+given to an ``EnvModelMixture`` with its defaults (and ``resolution_clusters`` 3 and 4). Prints
+each seed's assignments and adjusted Rand index, then the mean and the lowest.
+
+    python docs/results/stock_envs/stock_envs.py > docs/results/stock_envs/stock_envs.txt
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import torch
+from sklearn.metrics import adjusted_rand_score
+from torchrl.envs import GymEnv
+
+from llirl.mixture import EnvModelMixture
+from llirl.mixture.windows import build_windows
+
+ORDER = [0, 1, 2, 1, 0, 2, 1, 2, 0]
+SEEDS = range(10)
+
+
+def _set_power(env: GymEnv, value: float) -> None:
+    env._env.unwrapped.power = value
+
+
+def _set_gravity(env: GymEnv, value: float) -> None:
+    env._env.unwrapped.g = value
+
+
+#: env id, steps an episode, the three task values, the action bound, how a task is set
+ENVS: dict[str, tuple[str, int, tuple[float, ...], float, Callable[[GymEnv, float], None]]] = {
+    "mountaincar": ("MountainCarContinuous-v0", 999, (0.0015, 0.003, 0.0045), 1.0, _set_power),
+    "pendulum": ("Pendulum-v1", 200, (2.0, 9.8, 16.0), 2.0, _set_gravity),
+}
+
+
+def assignments(name: str, seed: int, resolution_clusters: int) -> list[int]:
+    """The cluster the mixture picks for each period of ``ORDER`` on one seed."""
+    env_id, steps, values, bound, set_task = ENVS[name]
+    env = GymEnv(env_id)
+    env.set_seed(seed)
+    generator = torch.Generator().manual_seed(seed)
+
+    def uniform(td: Any) -> Any:
+        return td.set("action", bound * (2 * torch.rand(1, generator=generator) - 1))
+
+    mixture: EnvModelMixture | None = None
+    found = []
+    for task in ORDER:
+        set_task(env, values[task])
+        batch = env.rollout(steps, uniform, auto_reset=True, break_when_any_done=True)
+        batch = batch.unsqueeze(0)
+        batch.set(("collector", "mask"), torch.ones(batch.shape, dtype=torch.bool))
+        x, y, episodes = build_windows(batch, "g2", 1, action_bounds=(-bound, bound))
+        if mixture is None:
+            mixture = EnvModelMixture(x.shape[1], y.shape[1],
+                                      resolution_clusters=resolution_clusters,
+                                      generator=torch.Generator().manual_seed(seed))  # fmt: skip
+        found.append(mixture.infer(x, y, episodes).cluster)
+    return found
+
+
+def main() -> None:
+    for name in ENVS:
+        for resolution_clusters in (3, 4):
+            scores = []
+            for seed in SEEDS:
+                found = assignments(name, seed, resolution_clusters)
+                scores.append(adjusted_rand_score(ORDER, found))
+                print(f"{name} resolution_clusters={resolution_clusters} seed {seed}: {found} "
+                      f"ARI {scores[-1]:.3f}", flush=True)  # fmt: skip
+            mean = sum(scores) / len(scores)
+            print(f"{name} resolution_clusters={resolution_clusters}: mean ARI {mean:.3f}, "
+                  f"lowest {min(scores):.3f}", flush=True)  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
