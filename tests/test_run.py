@@ -196,22 +196,33 @@ def test_heap_frozen_during_training_only(tmp_path):
     assert gc.get_freeze_count() == 0
 
 
-def test_heap_frozen_by_the_caller_is_left_alone():
+def test_heap_frozen_by_the_caller_is_left_alone(monkeypatch):
+    """A caller that froze its heap, or turned the collector off, keeps it so: ``frozen_heap``
+    neither freezes nor unfreezes. (Counted by call, not by ``gc.get_freeze_count()``: a frozen
+    object that another thread frees leaves the permanent generation while the test looks.)"""
     import gc
 
     from llirl.trainer.lifelong import frozen_heap
 
-    gc.freeze()
+    freeze, unfreeze = gc.freeze, gc.unfreeze
+    calls: list[str] = []
+    freeze()
     try:
-        before = gc.get_freeze_count()
+        monkeypatch.setattr(gc, "freeze", lambda: calls.append("freeze"))
+        monkeypatch.setattr(gc, "unfreeze", lambda: calls.append("unfreeze"))
         with frozen_heap():
-            assert gc.get_freeze_count() == before
-        assert gc.get_freeze_count() == before
+            assert gc.get_freeze_count() > 0
+        assert calls == []
     finally:
-        gc.unfreeze()
+        monkeypatch.undo()
+        unfreeze()
+    assert gc.get_freeze_count() == 0
     gc.disable()
     try:
+        monkeypatch.setattr(gc, "freeze", lambda: calls.append("freeze"))
         with frozen_heap():
             assert gc.get_freeze_count() == 0
+        assert calls == []
     finally:
+        monkeypatch.undo()
         gc.enable()
