@@ -19,7 +19,7 @@ CandidateInit = Literal["copy_best", "random"]
 ModelOptimizer = Literal["adam", "sgd"]
 ExploreMode = Literal["uniform", "policy", "mixed", "frozen", "env"]
 StartMode = Literal["cluster", "compare"]
-DistanceRule = Literal["joint", "fits"]
+DistanceRule = Literal["shared", "joint", "fits"]
 NewPolicyInit = Literal["from_best", "from_last", "random"]
 
 #: A setting the method decides from what the environment says of itself
@@ -32,7 +32,7 @@ CANDIDATE_INITS: tuple[str, ...] = ("copy_best", "random")
 MODEL_OPTIMIZERS: tuple[str, ...] = ("adam", "sgd")
 EXPLORE_MODES: tuple[str, ...] = ("uniform", "policy", "mixed", "frozen", "env")
 START_MODES: tuple[str, ...] = ("cluster", "compare")
-DISTANCE_RULES: tuple[str, ...] = ("joint", "fits")
+DISTANCE_RULES: tuple[str, ...] = ("shared", "joint", "fits")
 NEW_POLICY_INITS: tuple[str, ...] = ("from_best", "from_last", "random")
 #: The task sequences of ``schedule.kind`` and the orders of ``schedule.order``.
 SCHEDULE_KINDS: tuple[str, ...] = ("iid", "recurring", "cyclic", "blocks", "drift")

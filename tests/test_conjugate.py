@@ -438,6 +438,77 @@ def test_one_environment_explored_in_two_places_is_near_by_the_joint_distance():
     assert fits.infer(x2, y2).expanded and fits.num_clusters == 2
 
 
+def _rff_mixture(**kwargs) -> EnvModelMixture:
+    # Gaussian noise: every sample weighs one
+    kwargs = {"num_features": 64, "lengthscale": 0.5, "prior_precision": 1e-2, "noise_dof": None,
+              **kwargs}  # fmt: skip
+    return EnvModelMixture(1, 1, generator=torch.Generator().manual_seed(0), **kwargs)
+
+
+def test_overlap_is_the_cosine_of_the_mean_features_by_hand():
+    """The cosine of the two explorations' mean random features, by hand: 1 for a second
+    sample of the same inputs (to sampling error), near 0 for inputs far from the cluster's,
+    in between for inputs that share half of their range."""
+    mix = _rff_mixture()
+    g = torch.Generator().manual_seed(3)
+    x1 = -torch.rand(400, 1, generator=g)
+    mix.infer(x1, torch.sin(3 * x1))
+
+    def overlap(x: torch.Tensor) -> float:
+        return float(mix.overlap(_stats(mix, x, torch.sin(3 * x))[1])[0])
+
+    def by_hand(x: torch.Tensor) -> float:
+        waves = lambda z: mix._design(z, z)[0][:, 2:].mean(0)  # noqa: E731  [1, z, waves]
+        a, b = waves(x1), waves(x)
+        return float((a @ b / (a.norm() * b.norm())).clamp(0.01, 1.0))
+
+    same, half, far = (-torch.rand(400, 1, generator=g), torch.rand(400, 1, generator=g) - 0.5,
+                       torch.rand(400, 1, generator=g) + 3.0)  # fmt: skip
+    for x in (same, half, far):
+        assert overlap(x) == pytest.approx(by_hand(x), rel=1e-9, abs=1e-12)
+    assert overlap(same) > 0.99
+    assert 0.3 < overlap(half) < 0.95
+    assert overlap(far) < 0.2  # 64 random features: the kernel to about 1 / sqrt(64)
+
+
+def test_shared_distance_is_the_joint_distance_over_the_square_root_of_the_overlap():
+    """``distance="shared"`` (the default) reads ``joint / sqrt(overlap)``; where the
+    explorations are one, the two rules agree."""
+    shared, joint = _rff_mixture(resolution=0.15), _rff_mixture(resolution=0.15, distance="joint")
+    assert EnvModelMixture(1, 1).distance_rule == "shared"
+    g = torch.Generator().manual_seed(3)
+    x1, x2 = -torch.rand(400, 1, generator=g), torch.rand(400, 1, generator=g) - 0.5
+    for mix in (shared, joint):
+        mix.infer(x1, torch.sin(3 * x1))
+    y2 = torch.sin(3 * x2) + 0.05
+    share = float(shared.overlap(_stats(shared, x2, y2)[1])[0])
+    assert share < 0.95
+    expected = float(_joint_distance(joint, x2, y2)[0]) / math.sqrt(share)
+    assert shared.infer(x2, y2).distance[0] * 0.15 == pytest.approx(expected, rel=1e-9)
+    assert joint.infer(x2, y2).distance[0] * 0.15 == pytest.approx(expected * math.sqrt(share),
+                                                                   rel=1e-9)  # fmt: skip
+
+
+def test_a_difference_explored_in_a_corner_is_read_over_the_inputs_both_share():
+    """A cluster explored on [-1, 1] and a period on [-1, -0.8] alone whose function is 0.14
+    higher (0.2 of the targets' spread, beyond the resolution 0.15): the joint distance counts
+    every cluster sample, most of which lie where the period has none, and reads 0.68 of the
+    difference, so the period joins; the shared distance reads it within 10% and opens a
+    cluster."""
+    shared, joint = _rff_mixture(resolution=0.15), _rff_mixture(resolution=0.15, distance="joint")
+    g = torch.Generator().manual_seed(5)
+    x1 = torch.rand(400, 1, generator=g) * 2 - 1
+    x2 = -1 + 0.2 * torch.rand(100, 1, generator=g)
+    for mix in (shared, joint):
+        mix.infer(x1, torch.sin(3 * x1))
+    truth = 0.14 / float(torch.sin(3 * x1).std())  # normalised by the first period's spread
+    y2 = torch.sin(3 * x2) + 0.14
+    by_joint, by_shared = joint.infer(x2, y2), shared.infer(x2, y2)
+    assert by_joint.distance[0] * 0.15 < 0.75 * truth and by_joint.cluster == 0
+    assert by_shared.distance[0] * 0.15 == pytest.approx(truth, rel=0.1)
+    assert by_shared.expanded and shared.num_clusters == 2
+
+
 def test_resolved_log_likelihood_is_the_coarsened_distance():
     """``-k/2 (d / r)^2`` for the cluster, ``-k/2`` for a new one, whatever the samples."""
     from llirl.mixture.conjugate import RESOLUTION_SAMPLES
@@ -507,7 +578,7 @@ def _distinct_periods(num: int, seed: int = 0):
 
 
 @pytest.mark.parametrize(("resolution", "distance"), [(0.0, "joint"), (0.15, "joint"),
-                                                     (0.15, "fits")])  # fmt: skip
+                                                     (0.15, "shared"), (0.15, "fits")])  # fmt: skip
 def test_the_candidate_screen_chooses_as_every_cluster_does(resolution, distance):
     """Past ``candidates`` clusters only the nearest get the exact evidence (and, with the joint
     distance, a distance): the same clusters as with every cluster judged, the others'

@@ -61,6 +61,10 @@ from llirl.mixture.regression import (
 #: same" and "new" by about 10% of the resolution.
 RESOLUTION_SAMPLES = 200.0
 
+#: The least share of inputs :meth:`EnvModelMixture.overlap` reports: explorations that share
+#: nothing put the shared distance at ten times the joint one, not at infinity.
+MIN_OVERLAP = 0.01
+
 
 class EnvModelMixture(MixtureBase):
     """A growing library of Bayesian environment models with a CRP prior: the mixture LLIRL
@@ -108,15 +112,23 @@ class EnvModelMixture(MixtureBase):
             cluster, whatever the exact evidence says, which any difference at all makes
             decisive once the model predicts well; beyond it the exact evidence judges.
             ``0``: the exact evidence alone (the paper's rule). Defaults to ``0.15``.
-        distance: how far apart the period's environment and a cluster's lie: ``"joint"``
-            (:meth:`joint_distance`: how much the one model fitted to both misfits each beyond
-            its own fit, scaled to the difference of the two functions) or ``"fits"``
-            (:meth:`fit_distance`: the difference of the two fits, the previous rule). Two
-            explorations of one environment cover different inputs, and each fit extrapolates
-            where the other has data: measured on navigation goals revisited exactly (uniform
-            exploration, 12 pairs), the fits lay 0.04 to 0.37 apart, the joint distance 0.03 to
-            0.06, and goals 0.1 apart 0.18 to 0.44 against 0.14 to 0.23. Defaults to
-            ``"joint"``.
+        distance: how far apart the period's environment and a cluster's lie: ``"shared"``
+            (the joint distance over the inputs both explorations share: ``"joint"`` divided by
+            the square root of their :meth:`overlap`), ``"joint"`` (:meth:`joint_distance`: how
+            much the one model fitted to both misfits each beyond its own fit, scaled to the
+            difference of the two functions) or ``"fits"`` (:meth:`fit_distance`: the
+            difference of the two fits, the first rule). Two explorations of one environment
+            cover different inputs, and each fit extrapolates where the other has data:
+            measured on navigation goals revisited exactly (uniform exploration, 12 pairs), the
+            fits lay 0.04 to 0.37 apart, the joint distance 0.03 to 0.06, and goals 0.1 apart
+            0.18 to 0.44 against 0.14 to 0.23. The joint fit misfits only where both have data,
+            so where the explorations share little of their inputs its misfit, averaged over
+            all of them, reads a real difference as a small one: stock Pendulum, one uniform
+            episode a period (a hanging and a swinging pendulum share a third of their inputs),
+            joined gravity 2 to 9.8 on 6 seeds of 40 under ``"joint"`` and 3 under
+            ``"shared"``, while on the whole runs of navigation and Hopper measured the
+            explorations of a revisit share 0.85 to 1.0 of their inputs and ``"shared"`` joins
+            what ``"joint"`` joins. Defaults to ``"shared"``.
         resolution_clusters: ``L0``: with more clusters than this, the resolution grows with
             the library, ``r * L / L0`` at ``L`` clusters (:attr:`effective_resolution`): a
             library that already covers the tasks with many clusters opens another only for a
@@ -172,7 +184,7 @@ class EnvModelMixture(MixtureBase):
         noise_dof: float | None = 4.0,
         resolution: float = 0.15,
         resolution_clusters: int = 3,
-        distance: DistanceRule = "joint",
+        distance: DistanceRule = "shared",
         candidates: int = 64,
         normalise: bool = True,
         generator: torch.Generator | None = None,
@@ -455,6 +467,27 @@ class EnvModelMixture(MixtureBase):
             return kept
         return kept.new_full((self.num_clusters,), math.inf).index_copy(0, keep, kept)
 
+    def overlap(self, gram: torch.Tensor) -> torch.Tensor:
+        """``[L]``: how much of their inputs the period's exploration and each cluster's
+        share, in ``(0, 1]``: the cosine of the two input distributions' mean embeddings in the
+        random Fourier features (``mu = G[0, waves] / G[0, 0]``, the constant row of each Gram
+        matrix over its total weight), so ``mu_p . mu_c`` is the mean kernel between the two
+        explorations' inputs at the model's own lengthscale. 1 for one distribution, about
+        the shared part's share of the mass for two that share a part and differ elsewhere.
+        Without random features (a linear model) the inputs say nothing of it: 1. A product
+        per cluster, read from the statistics kept.
+
+        Args:
+            gram: the period's (weighted) Gram matrix ``[F, F]``.
+        """
+        waves = 1 + self.in_dim
+        if self.features.num_features == 0:
+            return gram.new_ones(self.num_clusters)
+        period = gram[0, waves:] / gram[0, 0].clamp_min(1e-12)
+        cluster = self.gram[:, 0, waves:] / self.gram[:, 0, :1].clamp_min(1e-12)
+        norms = (period.pow(2).sum() * cluster.pow(2).sum(-1)).sqrt().clamp_min(1e-12)
+        return ((cluster @ period) / norms).clamp(MIN_OVERLAP, 1.0)
+
     @staticmethod
     def _coarsened(distance: torch.Tensor) -> torch.Tensor:
         """``[L + 1]``: the coarsened log-likelihoods, ``-k / 2 (d_l / r)^2`` for each cluster at
@@ -498,6 +531,8 @@ class EnvModelMixture(MixtureBase):
         if resolution > 0 and not by_fits:
             joint = self._joint(stats, keep)
             distance = self.joint_distance(stats, own_mean, joint[1], keep)
+            if self.distance_rule == "shared":
+                distance = distance / self.overlap(gram).sqrt()
         scaled = distance / resolution if distance is not None and resolution > 0 else None
         if scaled is not None and bool((scaled <= 1.0).any()):
             # the coarsened evidence decides: the exact one and its effective-sample

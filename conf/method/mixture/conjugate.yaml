@@ -21,7 +21,8 @@ resolution: 0.15              # environments whose models differ by less than th
                               # above it the exact evidence judges; 0: the exact evidence alone (the paper's)
 resolution_clusters: 3        # past this many clusters the resolution grows with the library (r * L / this):
                               # fewer clusters on i.i.d. tasks, few-site revisits unchanged; 0: fixed
-distance: joint               # how far apart two environments lie: joint (how much one model fitted to both
-                              # misfits each) or fits (the difference of their own fits, the previous rule)
+distance: shared              # how far apart two environments lie: shared (the joint distance over the inputs
+                              # both explorations share), joint (how much one model fitted to both misfits each:
+                              # the previous rule) or fits (the difference of their own fits, the first rule)
 candidates: 64                # past this many clusters only the nearest this many get the exact evidence
                               # (its cost per cluster is most of an inference's); 0: every cluster

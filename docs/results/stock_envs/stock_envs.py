@@ -1,10 +1,11 @@
-"""Stock gymnasium envs whose tasks recur, the mixture alone, one uniform episode a period.
+"""Stock gymnasium envs whose tasks recur, the mixture alone, one or two uniform episodes a period.
 
 MountainCarContinuous-v0 (engine power 0.0015 / 0.003 / 0.0045, episodes of the env's own 999
 steps) and Pendulum-v1 (gravity 2 / 9.8 / 16, 200 steps), tasks in the order A B C B A C B C A,
-seeds 0-9: each period is one uniform-action episode, read by ``build_windows(..., "g2")`` and
-given to an ``EnvModelMixture`` with its defaults (and ``resolution_clusters`` 3 and 4). Prints
-each seed's assignments and adjusted Rand index, then the mean and the lowest.
+seeds 0-39: each period is one (or two) uniform-action episodes of the env's own length, read
+by ``build_windows(..., "g2")`` and given to an ``EnvModelMixture`` with its defaults. Prints
+each seed's assignments and adjusted Rand index where it is below 1, then per env and number of
+episodes the mean, the lowest and how many seeds fall below 0.8 (on seeds 0-9 and on all 40).
 
     python docs/results/stock_envs/stock_envs.py > docs/results/stock_envs/stock_envs.txt
 """
@@ -22,7 +23,8 @@ from llirl.mixture import EnvModelMixture
 from llirl.mixture.windows import build_windows
 
 ORDER = [0, 1, 2, 1, 0, 2, 1, 2, 0]
-SEEDS = range(10)
+SEEDS = range(40)
+EPISODES = (1, 2)
 
 
 def _set_power(env: GymEnv, value: float) -> None:
@@ -40,8 +42,9 @@ ENVS: dict[str, tuple[str, int, tuple[float, ...], float, Callable[[GymEnv, floa
 }
 
 
-def assignments(name: str, seed: int, resolution_clusters: int) -> list[int]:
-    """The cluster the mixture picks for each period of ``ORDER`` on one seed."""
+def assignments(name: str, seed: int, episodes: int) -> list[int]:
+    """The cluster the mixture picks for each period of ``ORDER`` on one seed, ``episodes``
+    uniform episodes a period."""
     env_id, steps, values, bound, set_task = ENVS[name]
     env = GymEnv(env_id)
     env.set_seed(seed)
@@ -54,30 +57,35 @@ def assignments(name: str, seed: int, resolution_clusters: int) -> list[int]:
     found = []
     for task in ORDER:
         set_task(env, values[task])
-        batch = env.rollout(steps, uniform, auto_reset=True, break_when_any_done=True)
-        batch = batch.unsqueeze(0)
-        batch.set(("collector", "mask"), torch.ones(batch.shape, dtype=torch.bool))
-        x, y, episodes = build_windows(batch, "g2", 1, action_bounds=(-bound, bound))
+        parts = []
+        for episode in range(episodes):  # each episode runs to its time limit or its end
+            batch = env.rollout(steps, uniform, auto_reset=True, break_when_any_done=True)
+            batch = batch.unsqueeze(0)
+            batch.set(("collector", "mask"), torch.ones(batch.shape, dtype=torch.bool))
+            x, y, _ = build_windows(batch, "g2", 1, action_bounds=(-bound, bound))
+            parts.append((x, y, torch.full((x.shape[0],), episode)))
+        x, y, rows = (torch.cat(part) for part in zip(*parts, strict=True))
         if mixture is None:
             mixture = EnvModelMixture(x.shape[1], y.shape[1],
-                                      resolution_clusters=resolution_clusters,
                                       generator=torch.Generator().manual_seed(seed))  # fmt: skip
-        found.append(mixture.infer(x, y, episodes).cluster)
+        found.append(mixture.infer(x, y, rows).cluster)
     return found
 
 
 def main() -> None:
     for name in ENVS:
-        for resolution_clusters in (3, 4):
+        for episodes in EPISODES:
             scores = []
             for seed in SEEDS:
-                found = assignments(name, seed, resolution_clusters)
+                found = assignments(name, seed, episodes)
                 scores.append(adjusted_rand_score(ORDER, found))
-                print(f"{name} resolution_clusters={resolution_clusters} seed {seed}: {found} "
-                      f"ARI {scores[-1]:.3f}", flush=True)  # fmt: skip
-            mean = sum(scores) / len(scores)
-            print(f"{name} resolution_clusters={resolution_clusters}: mean ARI {mean:.3f}, "
-                  f"lowest {min(scores):.3f}", flush=True)  # fmt: skip
+                if scores[-1] < 1.0:
+                    print(f"{name} episodes={episodes} seed {seed}: {found} ARI {scores[-1]:.3f}",
+                          flush=True)  # fmt: skip
+            for label, part in (("seeds 0-9", scores[:10]), (f"seeds 0-{len(scores) - 1}", scores)):
+                print(f"{name} episodes={episodes} {label}: mean ARI {sum(part) / len(part):.3f}, "
+                      f"lowest {min(part):.3f}, below 0.8 on {sum(s < 0.8 for s in part)} of "
+                      f"{len(part)}", flush=True)  # fmt: skip
 
 
 if __name__ == "__main__":
