@@ -322,7 +322,7 @@ COMMON_KEYS = (
     ("method.zeta", "LLIRL: the CRP concentration; more clusters as it grows (1e-9)"),
     ("method.mixture.resolution", "LLIRL: models this close are one environment (0.15)"),
     ("method.mixture.resolution_clusters", "LLIRL: clusters past which the resolution grows (3)"),
-    ("method.mixture.distance", "LLIRL: joint (one model fitted to both) or fits (joint)"),
+    ("method.mixture.distance", "LLIRL: shared, joint (one model fitted to both) or fits (shared)"),
     ("eval.every", "evaluate on every task seen so far after every n-th period (10; 0: off)"),
     ("hydra.run.dir", "the run directory (default: outputs/<date>/<time>)"),
     ("resume / overwrite", "true: continue the run in hydra.run.dir / start it over"),

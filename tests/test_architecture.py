@@ -276,7 +276,7 @@ def test_llirl_and_both_mixtures_default_to_the_method_config():
     from llirl.methods import LLIRL
     from llirl.methods.env_fit import fit_to_env
     from llirl.mixture import EnvModelMixture, MLPEnvMixture
-    from llirl.report.groups import RESOLUTION_CLUSTERS
+    from llirl.report.groups import DISTANCE, RESOLUTION_CLUSTERS
 
     settings = _yaml_settings(CONF / "method" / "llirl.yaml")
     families = {f: _yaml_settings(CONF / "method" / "mixture" / f"{f}.yaml")
@@ -299,6 +299,7 @@ def test_llirl_and_both_mixtures_default_to_the_method_config():
             assert default == expected[key], (cls.__name__, key, default, expected[key])
     # the report back-fills runs made before the setting with the default's value
     assert families["conjugate"]["resolution_clusters"] == RESOLUTION_CLUSTERS
+    assert families["conjugate"]["distance"] == DISTANCE
 
 
 TOY_METHOD = '''

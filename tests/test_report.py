@@ -513,15 +513,16 @@ def test_a_run_made_before_the_growing_resolution_pools_only_within_its_clusters
     assert sum(name.startswith("llirl") for name in names) == rows
 
 
-@pytest.mark.parametrize(("resolution", "rows"), [(0.0, 1), (0.15, 2)])
+@pytest.mark.parametrize(("resolution", "distance", "rows"),
+                         [(0.0, "shared", 1), (0.0, "joint", 1), (0.15, "shared", 2)])  # fmt: skip
 def test_a_run_made_before_the_joint_distance_pools_only_where_no_distance_was_read(
-    tmp_path, resolution, rows
+    tmp_path, resolution, distance, rows
 ):
     """Without a resolution no distance is read, so a run that predates
-    ``method.mixture.distance`` computed as ``joint`` does and pools with it; with one it was
-    judged by the fits' distance: a row of its own."""
+    ``method.mixture.distance`` computed as any distance does and pools with the runs of every
+    distance; with one it was judged by the fits' distance: a row of its own."""
     old = {"zeta": 1e-9, "mixture": {"resolution": resolution}}
-    new = {"zeta": 1e-9, "mixture": {"resolution": resolution, "distance": "joint"}}
+    new = {"zeta": 1e-9, "mixture": {"resolution": resolution, "distance": distance}}
     make_run(tmp_path / "runs", "old", method="llirl", seed=0, method_settings=old,
              num_clusters=2, assignments=[1, 2, 1, 2])  # fmt: skip
     make_run(tmp_path / "runs", "new", method="llirl", seed=1, method_settings=new,
@@ -529,3 +530,19 @@ def test_a_run_made_before_the_joint_distance_pools_only_where_no_distance_was_r
     _, built = report(tmp_path)
     labels = [line.strip("|").split("|")[0].strip() for line in built.clusters.splitlines()]
     assert sum(label.startswith("llirl") for label in labels) == rows
+
+
+def test_runs_without_a_resolution_pool_whatever_the_settings_they_never_read(tmp_path):
+    """``resolution: 0`` reads neither a distance nor ``resolution_clusters``: two such runs
+    that differ only there make one row; two at a resolution that differ there make two."""
+    for resolution, rows in ((0.0, 1), (0.15, 2)):
+        root = tmp_path / str(resolution)
+        for seed, (distance, clusters) in enumerate((("joint", 0), ("shared", 3))):
+            mixture = {"resolution": resolution, "distance": distance,
+                       "resolution_clusters": clusters}  # fmt: skip
+            make_run(root / "runs", f"r{seed}", method="llirl", seed=seed,
+                     method_settings={"zeta": 1e-9, "mixture": mixture}, num_clusters=2,
+                     assignments=[1, 2, 1, 2])  # fmt: skip
+        _, built = report(root)
+        labels = [line.strip("|").split("|")[0].strip() for line in built.clusters.splitlines()]
+        assert sum(label.startswith("llirl") for label in labels) == rows

@@ -239,7 +239,8 @@ def test_a_saved_config_without_a_setting_added_since_resumes_at_its_neutral_val
 
 def test_a_run_saved_before_the_joint_distance_resumes_under_the_fits_distance():
     """A config without ``method.mixture.distance`` was judged by the fits' distance: it resumes
-    under ``fits`` and is refused under the default ``joint``, naming the key."""
+    under ``fits`` and is refused under the later ``joint`` and the default ``shared``, naming
+    the key."""
     from omegaconf import OmegaConf
 
     current = compose_config(*RUN, "method=llirl", "method.mixture.distance=fits")
@@ -248,6 +249,9 @@ def test_a_run_saved_before_the_joint_distance_resumes_under_the_fits_distance()
     assert differing_keys(saved, current) == {}
     current.method.mixture.distance = "joint"
     assert differing_keys(saved, current) == {"method.mixture.distance": ("fits", "joint")}
+    default = compose_config(*RUN, "method=llirl")
+    assert default.method.mixture.distance == "shared"
+    assert differing_keys(saved, default) == {"method.mixture.distance": ("fits", "shared")}
 
 
 def test_nan_loss_stops_with_the_quantity_period_and_iteration(tmp_path):

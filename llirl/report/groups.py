@@ -95,6 +95,16 @@ def _ignored(key: str) -> bool:
 #: made before the setting existed computed as the default does.
 RESOLUTION_CLUSTERS = 3
 
+#: ``method.mixture.distance``'s default (the same config; a test holds the two equal).
+DISTANCE = "shared"
+
+#: Settings a run without a resolution (``method.mixture.resolution: 0``, the exact evidence)
+#: never reads: such runs compute alike whatever their values, and pool as the default's.
+IDLE_WITHOUT_RESOLUTION: dict[str, Any] = {
+    "method.mixture.distance": DISTANCE,
+    "method.mixture.resolution_clusters": RESOLUTION_CLUSTERS,
+}
+
 
 def _at_most(limit: int, count: int | None, beyond: Any) -> Any:
     return limit if count is not None and count <= limit else beyond
@@ -127,7 +137,7 @@ BACKFILLED_SETTINGS: dict[str, Callable[[Run], Any]] = {
     ),
     # without a resolution no distance is read: such a run computed as the default does
     "method.mixture.distance": lambda run: (
-        "joint" if _resolution(run) == 0 else ADDED_SETTINGS["method.mixture.distance"]
+        DISTANCE if _resolution(run) == 0 else ADDED_SETTINGS["method.mixture.distance"]
     ),
 }
 
@@ -138,6 +148,8 @@ def run_settings(run: Run) -> dict[str, Any]:
     for key, value in BACKFILLED_SETTINGS.items():
         if predates(flat, key):
             flat[key] = value(run)
+    if flat.get("method.mixture.resolution") == 0:
+        flat.update({k: v for k, v in IDLE_WITHOUT_RESOLUTION.items() if k in flat})
     settings = {k: v for k, v in flat.items() if not _ignored(k)}
     for key, summary_key in SUMMARY_SETTINGS.items():
         if summary_key in run.summary:
