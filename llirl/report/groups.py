@@ -110,12 +110,6 @@ def _at_most(limit: int, count: int | None, beyond: Any) -> Any:
     return limit if count is not None and count <= limit else beyond
 
 
-def _resolution(run: Run) -> Any:
-    """The run's ``method.mixture.resolution`` (``None`` where it has none)."""
-    method = (run.config or {}).get("method") or {}
-    return (method.get("mixture") or {}).get("resolution")
-
-
 #: Settings added after runs were made, with the value such a run computed as: the new
 #: setting's default where the run stayed within it (a run of at most 64 clusters judged every
 #: cluster exactly, as ``candidates: 64`` does; one of at most 50 periods evaluated every task, as
@@ -135,10 +129,8 @@ BACKFILLED_SETTINGS: dict[str, Callable[[Run], Any]] = {
         run.summary.get("num_clusters"),
         ADDED_SETTINGS["method.mixture.resolution_clusters"],
     ),
-    # without a resolution no distance is read: such a run computed as the default does
-    "method.mixture.distance": lambda run: (
-        DISTANCE if _resolution(run) == 0 else ADDED_SETTINGS["method.mixture.distance"]
-    ),
+    # (without a resolution no distance is read: IDLE_WITHOUT_RESOLUTION then pools the run)
+    "method.mixture.distance": lambda run: ADDED_SETTINGS["method.mixture.distance"],
 }
 
 
