@@ -16,8 +16,8 @@ method:
     min_sigma: 0.05
     noise_dof: auto
     resolution: 0.15
-    resolution_clusters: 4
-    distance: joint
+    resolution_clusters: 3
+    distance: shared
     candidates: 64
   zeta: 1.0e-09
   normalise: true

@@ -4,11 +4,6 @@ env:
   robot: halfcheetah
   horizon: 100
   velocity_range: null
-  model: gr
-  explore_episodes: 3
-  explore: null
-  noise_dof: null
-  prior_precision: null
 method:
   _target_: llirl.methods.LLIRL
   name: llirl
@@ -17,12 +12,12 @@ method:
     _partial_: true
     num_features: 256
     lengthscale: null
-    prior_precision: null
+    prior_precision: auto
     min_sigma: 0.05
-    noise_dof: null
+    noise_dof: auto
     resolution: 0.15
-    resolution_clusters: 4
-    distance: joint
+    resolution_clusters: 3
+    distance: shared
     candidates: 64
   zeta: 1.0e-09
   normalise: true
@@ -30,10 +25,10 @@ method:
   temperature: 1.0
   hard_counts: false
   window: 1
-  model: null
+  model: auto
   state_change: true
-  explore_episodes: null
-  explore: null
+  explore_episodes: auto
+  explore: auto
   new_policy_init: from_best
   start: compare
   start_margin: 1.0
