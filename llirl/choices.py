@@ -75,6 +75,12 @@ RANGES: dict[str, Range] = {
     "sigma": Range(lambda v: v > 0 and math.isfinite(v), "finite and > 0"),
     "min_sigma": Range(lambda v: v > 0 and math.isfinite(v), "finite and > 0"),
     "resolution": Range(lambda v: v >= 0 and math.isfinite(v), "finite and >= 0"),
+    "target_spread": Range(
+        lambda v: v > 0 and math.isfinite(v),
+        "finite and > 0 (null: the first period's spread of the targets; auto: from the env)",
+        nullable=True,
+        automatic=True,
+    ),
     "resolution_clusters": Range(lambda v: v >= 0, ">= 0 (0: a fixed resolution)", integer=True),
     "start_margin": Range(lambda v: v >= 0 and math.isfinite(v), "finite and >= 0"),
     "candidates": Range(lambda v: v >= 0, ">= 0 (0: every cluster)", integer=True),

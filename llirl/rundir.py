@@ -81,6 +81,7 @@ ADDED_SETTINGS: dict[str, Any] = {
     "eval.tasks": None,
     "method.mixture.resolution_clusters": 0,
     "method.mixture.distance": "fits",
+    "method.mixture.target_spread": None,
 }
 
 

@@ -145,6 +145,7 @@ class ConjugateMixtureSchema:
     min_sigma: float = MISSING
     noise_dof: Optional[Union[float, int, str]] = MISSING  # noqa: UP007, UP045
     resolution: float = MISSING
+    target_spread: Optional[Union[float, int, str]] = MISSING  # noqa: UP007, UP045
     resolution_clusters: int = MISSING
     distance: str = MISSING
     candidates: int = MISSING

@@ -276,7 +276,7 @@ def test_llirl_and_both_mixtures_default_to_the_method_config():
     from llirl.methods import LLIRL
     from llirl.methods.env_fit import fit_to_env
     from llirl.mixture import EnvModelMixture, MLPEnvMixture
-    from llirl.report.groups import DISTANCE, RESOLUTION_CLUSTERS
+    from llirl.report.groups import DISTANCE, RESOLUTION_CLUSTERS, TARGET_SPREAD
 
     settings = _yaml_settings(CONF / "method" / "llirl.yaml")
     families = {f: _yaml_settings(CONF / "method" / "mixture" / f"{f}.yaml")
@@ -286,7 +286,8 @@ def test_llirl_and_both_mixtures_default_to_the_method_config():
     assert params["explore"].default == "auto" and settings["explore"] == "auto"
     bare = fit_to_env(object())
     conjugate = {**settings, **families["conjugate"], "noise_dof": bare.noise_dof,
-                 "prior_precision": bare.prior_precision}  # fmt: skip
+                 "prior_precision": bare.prior_precision,
+                 "target_spread": bare.target_spread}  # fmt: skip
     mlp = {**settings, **families["mlp"]}
     for cls, expected, own in ((LLIRL, settings, settings),
                                (EnvModelMixture, conjugate, families["conjugate"]),
@@ -300,6 +301,7 @@ def test_llirl_and_both_mixtures_default_to_the_method_config():
     # the report back-fills runs made before the setting with the default's value
     assert families["conjugate"]["resolution_clusters"] == RESOLUTION_CLUSTERS
     assert families["conjugate"]["distance"] == DISTANCE
+    assert families["conjugate"]["target_spread"] == TARGET_SPREAD
 
 
 TOY_METHOD = '''

@@ -539,6 +539,40 @@ def test_a_revisit_within_the_resolution_is_kept_and_a_change_beyond_it_opens_wh
     assert resolved.num_clusters == 2
 
 
+@pytest.mark.parametrize("normalise", [False, True])
+def test_distances_are_in_units_of_the_target_spread_where_one_is_given(normalise):
+    """``y = 2x - 1`` and the same 0.1 higher: 0.1 apart in raw units; given
+    ``target_spread=0.4`` they lie 0.25 apart whatever the normalisation (normalised targets
+    are first scaled back by the first period's std), so at ``resolution=0.2`` the revisit that
+    raw units (0.1 apart) or the targets' own spread (0.58: 0.17 apart) keep together opens a
+    cluster."""
+    by_spread = _linear_mixture(prior_precision=1e-9, resolution=0.2, zeta=1.0,
+                                normalise=normalise, target_spread=0.4)  # fmt: skip
+    by_targets = _linear_mixture(prior_precision=1e-9, resolution=0.2, zeta=1.0,
+                                 normalise=normalise)  # fmt: skip
+    first, second = _offset_batch(0.0, 400, 0), _offset_batch(0.1, 400, 1)
+    for mix in (by_spread, by_targets):
+        mix.infer(*first)
+    std = float(first[1].double().std(correction=0)) if normalise else 1.0
+    raw = float(_joint_distance(by_targets, *second)[0]) * std  # in the targets' own units
+    assert raw == pytest.approx(0.1, abs=0.003)
+    assert float(_joint_distance(by_spread, *second)[0]) == pytest.approx(raw / 0.4, rel=1e-6)
+    fits = float(
+        by_spread.fit_distance(
+            _stats(by_spread, *second)[1], by_spread._posterior(*_stats(by_spread, *second))[1]
+        )[0]
+    )
+    assert fits * 0.4 == pytest.approx(raw, rel=0.05)  # the fits' distance too
+    assert by_spread.infer(*second).expanded and not by_targets.infer(*second).expanded
+
+
+def test_target_spread_is_checked():
+    with pytest.raises(ValueError, match="target_spread must be finite and > 0"):
+        EnvModelMixture(2, 1, target_spread=0.0)
+    with pytest.raises(ValueError, match="target_spread must be a value here"):
+        EnvModelMixture(2, 1, target_spread="auto")
+
+
 def test_resolution_is_checked():
     with pytest.raises(ValueError, match="resolution"):
         EnvModelMixture(2, 1, resolution=-0.1)

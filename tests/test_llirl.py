@@ -232,6 +232,33 @@ def test_auto_settings_follow_what_the_env_says_of_itself(tmp_path):
     assert r.method.mixture.noise_dof is None  # the t-distribution's limit: Gaussian
 
 
+def test_a_velocity_envs_reward_spread_is_the_mean_reward_difference_of_two_tasks(tmp_path):
+    """``c (high - low) / 3``: at a velocity beyond every target two uniform targets' rewards
+    differ by ``c |g - g'|``, on average this (Monte Carlo over its own sampler's targets);
+    LLIRL's mixture takes it where its model predicts the reward alone (``gr``, ``g1``), and the
+    first period's spread (``None``) for a model of the state too or where given ``null``."""
+    from llirl.envs import LocomotionEnv
+
+    env = LocomotionEnv("hopper", batch_size=1, velocity_range=(0.5, 2.0))
+    assert env.task_reward_spread == pytest.approx(4.0 * 1.5 / 3)  # c = 4 on Hopper
+    goals = env.task_sampler().sample(20000, torch.Generator().manual_seed(0))[:, 0].double()
+    reward = lambda g: env.alive_bonus - env.velocity_coef * (3.0 - g).abs()  # noqa: E731
+    pairs = (reward(goals[::2]) - reward(goals[1::2])).abs().mean()
+    assert float(pairs) == pytest.approx(env.task_reward_spread, rel=0.02)
+    hopper = (*TINY, "env=locomotion/hopper_vel", "env.horizon=5", "method=llirl")
+    spreads = {}
+    for model in ("auto", "g1", "g3"):
+        r = build_run(compose_config(*hopper, f"method.model={model}"), tmp_path / model)
+        spreads[model] = r.method.mixture.target_spread
+    assert spreads == {"auto": pytest.approx(4 / 3), "g1": pytest.approx(4 / 3), "g3": None}
+    r = build_run(compose_config(*hopper, "method.mixture.target_spread=null"), tmp_path / "n")
+    assert r.method.mixture.target_spread is None
+    r = build_run(compose_config(*hopper, "method.mixture.target_spread=2"), tmp_path / "given")
+    assert r.method.mixture.target_spread == 2.0
+    r = build_run(compose_config(*TINY, "method=llirl"), tmp_path / "nav")  # says nothing
+    assert r.method.mixture.target_spread is None
+
+
 def test_fit_to_env_by_hand():
     """The rules of :func:`fit_to_env` on envs that say each thing (and one that says nothing)."""
     import math
@@ -259,6 +286,15 @@ def test_fit_to_env_by_hand():
     assert fit_to_env(Local()) == EnvFit("g2", "env", 1, math.inf, 0.1)
     assert fit_to_env(LocalNoExplorer()) == EnvFit("g2", "uniform", 1, math.inf, 0.1)
     assert fit_to_env(Velocity()) == EnvFit("gr", "uniform", 3, 4.0, None)
+
+    class Spread(Velocity):
+        task_reward_spread = 0.5
+
+    assert fit_to_env(Spread()) == EnvFit("gr", "uniform", 3, 4.0, None, 0.5)
+    for bad in (0.0, -1.0, math.nan):
+        Spread.task_reward_spread = bad
+        with pytest.raises(ValueError, match=r"Spread\.task_reward_spread must be finite"):
+            fit_to_env(Spread())
     with pytest.raises(ValueError, match="changes must be one of"):
         TaskTraits("goal")  # type: ignore[arg-type]
 
@@ -668,6 +704,7 @@ def test_auto_gives_every_shipped_env_what_its_config_set_before_the_settings_mo
     assert set(envs) == set(ENV_SETTINGS_BEFORE)
     for name, env in envs.items():
         fit = dataclasses.asdict(fit_to_env(env))
+        fit.pop("target_spread")  # added after the move, not moved (ADDED_SETTINGS back-fills it)
         before = dict(ENV_SETTINGS_BEFORE[name])
         for key in ("noise_dof",):  # inf compares equal to inf; 4 to 4.0
             assert math.isclose(fit.pop(key), before.pop(key)), name

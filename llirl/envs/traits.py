@@ -1,14 +1,16 @@
 """What an environment says of its tasks, so that a method can choose how to model them.
 
-An environment describes facts about itself; it holds no method's settings. LLIRL reads three:
+An environment describes facts about itself; it holds no method's settings. LLIRL reads four:
 what its tasks change (:class:`TaskTraits`), what its reward is computed from (an env that
-publishes ``("next", "reward_input")`` has ``reward_input_dim > 0``) and whether it has an
-explorer of its own (``exploration_policy(generator)``). LLIRL's choices from them are in one
-place, :func:`llirl.methods.env_fit.fit_to_env`.
+publishes ``("next", "reward_input")`` has ``reward_input_dim > 0``), how far apart its tasks'
+rewards lie (``task_reward_spread``, :func:`task_reward_spread`) and whether it has an explorer
+of its own (``exploration_policy(generator)``). LLIRL's choices from them are in one place,
+:func:`llirl.methods.env_fit.fit_to_env`.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -49,3 +51,25 @@ def task_traits(env: Any) -> TaskTraits:
             f"{type(base).__name__}.task_traits must be a TaskTraits, got {type(traits).__name__}"
         )
     return traits
+
+
+def task_reward_spread(env: Any) -> float | None:
+    """``env.task_reward_spread`` (the unwrapped env's): how much two of its tasks drawn by its
+    sampler differ in reward at one step, on average, in reward units (a velocity env's
+    ``c |v_goal - v_goal'|``: ``c (high - low) / 3`` for targets uniform in ``[low, high]``).
+    ``None`` where the env says nothing of it.
+
+    Raises:
+        ValueError: the env gives something that is not a finite number above 0.
+    """
+    base = getattr(env, "base_env", env)
+    spread = getattr(base, "task_reward_spread", None)
+    if spread is None or isinstance(spread, property):  # a class, not an env: it says nothing
+        return None
+    value = float(spread)
+    if not (value > 0 and math.isfinite(value)):
+        raise ValueError(
+            f"{type(base).__name__}.task_reward_spread must be finite and > 0 (or None), "
+            f"got {spread!r}"
+        )
+    return value

@@ -67,6 +67,14 @@ class VelocityTaskEnv(BatchedTaskEnv):
         self._elapsed = np.zeros(m, dtype=np.int64)
         self._velocity = np.zeros(m, dtype=np.float32)
 
+    @property
+    def task_reward_spread(self) -> float:
+        """How far apart two tasks' rewards lie at one step, on average: ``c E|v_goal -
+        v_goal'|`` for two targets uniform in :attr:`velocity_range`, ``c (high - low) / 3``
+        (exact at a velocity outside both targets, an upper bound between them)."""
+        low, high = self.velocity_range
+        return self.velocity_coef * (high - low) / 3.0
+
     def reward_input(self) -> torch.Tensor:
         """Every row's ``v_x`` of the last control step, ``[m, 1]`` (0 for a finished row)."""
         return torch.from_numpy(self._velocity.copy()).unsqueeze(-1).to(self.device)

@@ -112,6 +112,17 @@ class EnvModelMixture(MixtureBase):
             cluster, whatever the exact evidence says, which any difference at all makes
             decisive once the model predicts well; beyond it the exact evidence judges.
             ``0``: the exact evidence alone (the paper's rule). Defaults to ``0.15``.
+        target_spread: the difference between two environments' targets that the resolution
+            is a fraction of, in the targets' own units; ``None``: the first period's spread
+            of the targets (their standard deviation, per output). An env knows how far apart
+            its tasks lie where the explored targets do not tell it: a locomotion env's
+            exploration spreads the forward velocity, and with it the reward, over a range
+            unrelated to its targets' (Ant's uniform actions spread the velocity 0.76 for
+            targets in [0, 0.5], Hopper's 0.34 for [0, 1]), so a fraction of the explored
+            spread is 15% of Ant's range and 5% of Hopper's; a fraction of the tasks' own
+            spread in the reward is one share of every range. LLIRL passes the env's
+            ``task_reward_spread`` where its model predicts the reward alone
+            (``method.mixture.target_spread: auto``). Defaults to ``None``.
         distance: how far apart the period's environment and a cluster's lie: ``"shared"``
             (the joint distance over the inputs both explorations share: ``"joint"`` divided by
             the square root of their :meth:`overlap`), ``"joint"`` (:meth:`joint_distance`: how
@@ -183,6 +194,7 @@ class EnvModelMixture(MixtureBase):
         min_sigma: float = 0.05,
         noise_dof: float | None = 4.0,
         resolution: float = 0.15,
+        target_spread: float | None = None,
         resolution_clusters: int = 3,
         distance: DistanceRule = "shared",
         candidates: int = 64,
@@ -196,8 +208,10 @@ class EnvModelMixture(MixtureBase):
         check_settings(lengthscale=lengthscale, prior_precision=prior_precision,
                        min_sigma=min_sigma, noise_dof=noise_dof, num_features=num_features,
                        resolution=resolution, resolution_clusters=resolution_clusters,
-                       distance=distance, candidates=candidates, automatic=False)  # fmt: skip
+                       target_spread=target_spread, distance=distance, candidates=candidates,
+                       automatic=False)  # fmt: skip
         self.resolution = float(resolution)
+        self.target_spread = None if target_spread is None else float(target_spread)
         self.resolution_clusters = int(resolution_clusters)
         self.distance_rule: DistanceRule = distance
         self.candidates = int(candidates)
@@ -212,7 +226,11 @@ class EnvModelMixture(MixtureBase):
         self.features = RandomFeatures(
             in_dim, num_features, 1.0 if lengthscale is None else lengthscale, generator=generator
         )
-        f, d = self.features.out_dim, self.out_dim
+        self._register_statistics(self.features.out_dim, self.out_dim)
+        self.to(self.device)
+
+    def _register_statistics(self, f: int, d: int) -> None:
+        """The per-cluster statistics, empty: ``f`` features, ``d`` outputs."""
         f64 = torch.float64
         self.register_buffer("count", torch.zeros(0, dtype=f64))
         self.register_buffer("gram", torch.zeros(0, f, f, dtype=f64))
@@ -227,11 +245,19 @@ class EnvModelMixture(MixtureBase):
         self.register_buffer("fit_variance", torch.zeros(0, d, dtype=f64))
         self.register_buffer("joint_work", torch.zeros(0, f, f, dtype=f64), persistent=False)
         self.register_buffer("gram_store", torch.zeros(0, f, f, dtype=f64), persistent=False)
-        self.to(self.device)
 
     @property
     def num_clusters(self) -> int:
         return int(self.count.numel())
+
+    def _in_spread_units(self, squared: torch.Tensor) -> torch.Tensor:
+        """``squared`` ``[..., D]``, squared differences in normalised target units, in units
+        of :attr:`target_spread` (unchanged without one): each output times ``(std /
+        spread)^2``, its first-period standard deviation over the spread."""
+        if self.target_spread is None:
+            return squared
+        ratio = self.y_norm.std.to(squared) / self.target_spread
+        return squared * ratio.pow(2)
 
     @property
     def effective_resolution(self) -> float:
@@ -399,9 +425,10 @@ class EnvModelMixture(MixtureBase):
 
     def fit_distance(self, gram: torch.Tensor, own_mean: torch.Tensor) -> torch.Tensor:
         """``[L]``: how far the period's environment lies from each cluster's, in normalised
-        target units: the root mean square, over the explored inputs, of the difference between
-        the cluster's posterior-mean function and the period's own fit, on the output where it
-        is largest (a change that moves one output of many is not diluted by the others).
+        target units (of :attr:`target_spread` where one is set): the root mean square, over
+        the explored inputs, of the difference between the cluster's posterior-mean function
+        and the period's own fit, on the output where it is largest (a change that moves one
+        output of many is not diluted by the others).
 
         The mean over a set of inputs comes exactly from its Gram matrix (``G = sum w phi
         phi^T``, whose constant entry is the samples' total weight): ``tr(Delta^T G Delta) /
@@ -421,7 +448,7 @@ class EnvModelMixture(MixtureBase):
         on_cluster = (delta * (self.gram @ delta)).sum(-2)
         on_cluster = on_cluster / self.gram[:, 0, 0].clamp_min(1e-12).unsqueeze(-1)
         squared = torch.minimum(on_period, on_cluster).clamp_min(0)  # [L, D]
-        return squared.amax(-1).sqrt()
+        return self._in_spread_units(squared).amax(-1).sqrt()
 
     def joint_distance(
         self,
@@ -431,7 +458,8 @@ class EnvModelMixture(MixtureBase):
         keep: slice | torch.Tensor,
     ) -> torch.Tensor:
         """``[L]``: how far the period's environment lies from each kept cluster's (the others:
-        ``inf``), in normalised target units, read from the one model fitted to both.
+        ``inf``), in normalised target units (of :attr:`target_spread` where one is set),
+        read from the one model fitted to both.
 
         Where two environments are one, a common model fits both as well as their own fits do;
         where they differ, it misfits each by part of the difference. Its excess squared error
@@ -462,7 +490,7 @@ class EnvModelMixture(MixtureBase):
         excess = (on_period.sum(-2) + on_cluster.sum(-2)).clamp_min(0)  # [K, D]
         samples = self.gram[keep, 0, 0].clamp_min(1e-12).unsqueeze(-1)
         scale = 1.0 / gram[0, 0].clamp_min(1e-12) + 1.0 / samples
-        kept = (excess * scale).amax(-1).sqrt()
+        kept = self._in_spread_units(excess * scale).amax(-1).sqrt()
         if isinstance(keep, slice):
             return kept
         return kept.new_full((self.num_clusters,), math.inf).index_copy(0, keep, kept)

@@ -98,11 +98,18 @@ RESOLUTION_CLUSTERS = 3
 #: ``method.mixture.distance``'s default (the same config; a test holds the two equal).
 DISTANCE = "shared"
 
+#: ``method.mixture.target_spread``'s default (the same config; a test holds the two equal), and
+#: the env configs whose envs say how far apart their tasks lie (``task_reward_spread``): on any
+#: other env the default is the first period's spread, what a run made before the setting took.
+TARGET_SPREAD = "auto"
+SPREAD_ENVS = ("locomotion/",)
+
 #: Settings a run without a resolution (``method.mixture.resolution: 0``, the exact evidence)
 #: never reads: such runs compute alike whatever their values, and pool as the default's.
 IDLE_WITHOUT_RESOLUTION: dict[str, Any] = {
     "method.mixture.distance": DISTANCE,
     "method.mixture.resolution_clusters": RESOLUTION_CLUSTERS,
+    "method.mixture.target_spread": TARGET_SPREAD,
 }
 
 
@@ -131,6 +138,12 @@ BACKFILLED_SETTINGS: dict[str, Callable[[Run], Any]] = {
     ),
     # (without a resolution no distance is read: IDLE_WITHOUT_RESOLUTION then pools the run)
     "method.mixture.distance": lambda run: ADDED_SETTINGS["method.mixture.distance"],
+    # only the locomotion envs say how far apart their tasks lie: elsewhere "auto" is null
+    "method.mixture.target_spread": lambda run: (
+        ADDED_SETTINGS["method.mixture.target_spread"]
+        if str(flat_settings(run.config or {}).get("env.name", "")).startswith(SPREAD_ENVS)
+        else TARGET_SPREAD
+    ),
 }
 
 

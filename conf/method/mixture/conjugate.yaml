@@ -19,6 +19,10 @@ noise_dof: auto               # Student-t noise with these degrees of freedom (s
 resolution: 0.15              # environments whose models differ by less than this fraction of the targets'
                               # spread (RMS over the explored inputs, the output that differs most) are one;
                               # above it the exact evidence judges; 0: the exact evidence alone (the paper's)
+target_spread: auto           # what the resolution is a fraction of, in the targets' units; null: the first
+                              # period's spread of the targets; auto: how far apart the env's tasks lie in
+                              # reward where the env says (locomotion: c x range / 3) and the model predicts
+                              # the reward alone (g1, gr), else null
 resolution_clusters: 3        # past this many clusters the resolution grows with the library (r * L / this):
                               # fewer clusters on i.i.d. tasks, few-site revisits unchanged; 0: fixed
 distance: shared              # how far apart two environments lie: shared (the joint distance over the inputs
