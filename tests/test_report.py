@@ -532,6 +532,24 @@ def test_a_run_made_before_the_joint_distance_pools_only_where_no_distance_was_r
     assert sum(label.startswith("llirl") for label in labels) == rows
 
 
+@pytest.mark.parametrize(("env", "rows"), [("navigation/goal", 1), ("locomotion/hopper_vel", 2)])
+def test_a_run_made_before_the_tasks_spread_pools_only_where_the_env_gives_none(
+    tmp_path, env, rows
+):
+    """Before ``method.mixture.target_spread`` the resolution was a share of the targets'
+    spread (``null``), which ``auto`` still is on an env that says nothing of its tasks' spread
+    (navigation): one row there; a locomotion env gives one, so its old run is a row of its own."""
+    old = {"zeta": 1e-9, "mixture": {"resolution": 0.15}}
+    new = {"zeta": 1e-9, "mixture": {"resolution": 0.15, "target_spread": "auto"}}
+    make_run(tmp_path / "runs", "old", method="llirl", env=env, seed=0, method_settings=old,
+             num_clusters=2, assignments=[1, 2, 1, 2])  # fmt: skip
+    make_run(tmp_path / "runs", "new", method="llirl", env=env, seed=1, method_settings=new,
+             num_clusters=2, assignments=[1, 2, 1, 2])  # fmt: skip
+    _, built = report(tmp_path)
+    labels = [line.strip("|").split("|")[0].strip() for line in built.clusters.splitlines()]
+    assert sum(label.startswith("llirl") for label in labels) == rows
+
+
 def test_runs_without_a_resolution_pool_whatever_the_settings_they_never_read(tmp_path):
     """``resolution: 0`` reads neither a distance nor ``resolution_clusters``: two such runs
     that differ only there make one row; two at a resolution that differ there make two."""

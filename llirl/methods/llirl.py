@@ -189,7 +189,7 @@ class LLIRL(LifelongMethod):
         except ValueError as exc:
             raise ConfigError("method.model", str(exc)) from exc
         dims = (self.window * width, self.window * output_dim(self.kind, env.obs_dim))
-        self.mixture = self.build_mixture(dims, fit, env.device, run.info.seed)
+        self.mixture = self.build_mixture(dims, fit, self.kind, env.device, run.info.seed)
         self.library = PolicyLibrary(
             keep_optimizer_state=self.keep_optimizer_state,
             shared=actor_entries("shared", self.shared, run.actor),
@@ -245,15 +245,16 @@ class LLIRL(LifelongMethod):
         return kind, explore, int(resolve(self.requested["explore_episodes"], fit.explore_episodes))
 
     def build_mixture(
-        self, dims: tuple[int, int], fit: EnvFit, device: Any, seed: int
+        self, dims: tuple[int, int], fit: EnvFit, kind: str, device: Any, seed: int
     ) -> MixtureBase:
-        """The family's mixture of ``dims = (in, out)``, its ``"auto"`` settings (a partial's
-        ``noise_dof``, ``prior_precision``, ``target_spread``) taken from ``fit``; the env's
-        spread of the rewards only where every output the model predicts is a reward."""
+        """The family's mixture of ``dims = (in, out)`` for a model of ``kind``, its ``"auto"``
+        settings (a partial's ``noise_dof``, ``prior_precision``, ``target_spread``) taken from
+        ``fit``; the env's spread of the rewards only where every output ``kind`` predicts is a
+        reward."""
         family = self.family
         if isinstance(family, functools.partial):  # its "auto" keywords: the fit's values
             given = {k: getattr(fit, k) if v == AUTO else v for k, v in family.keywords.items()}
-            if family.keywords.get("target_spread") == AUTO and self.kind not in REWARD_MODELS:
+            if family.keywords.get("target_spread") == AUTO and kind not in REWARD_MODELS:
                 given["target_spread"] = None
             family = functools.partial(family.func, *family.args, **given)
         models = make_generator(seed, "models")

@@ -177,7 +177,7 @@ def _build(cfg: DictConfig) -> _Pieces:
     kind, explore, batches = method.env_settings(fit)
     width = input_dim(kind, env.obs_dim, env.act_dim, getattr(env, "reward_input_dim", 0))
     dims = (method.window * width, method.window * output_dim(kind, env.obs_dim))
-    mixture = method.build_mixture(dims, fit, device, seed)
+    mixture = method.build_mixture(dims, fit, kind, device, seed)
     library = PolicyLibrary(keep_optimizer_state=method.keep_optimizer_state,
                             shared=actor_entries("shared", method.shared, actor))  # fmt: skip
     uniform = UniformPolicy(env.action_low, env.action_high, env.act_dim,
