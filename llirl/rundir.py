@@ -209,6 +209,9 @@ class Summary(TypedDict, total=False):
     error: str
     #: set while the run is not complete: the command that continues it
     resume_command: str
+    #: LLIRL: the settings it judged its periods with, each ``auto`` resolved on the env and
+    #: the mixture's choices from the first period's data (``LLIRL.resolved``)
+    resolved: dict[str, Any]
     #: methods with a pre-trained universal policy (Robust, MAML): its cost, and whether it
     #: came from the cache
     pretrain_env_steps: int | None

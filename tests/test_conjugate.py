@@ -169,6 +169,29 @@ def test_the_first_period_chooses_the_hyperparameters_by_evidence():
     assert float(fixed.features.lengthscale) == 0.7 and fixed.prior_precision == 3.0
 
 
+def test_settings_say_what_was_given_and_what_the_first_period_chose():
+    """``settings()``: the empirical-Bayes choices are ``None`` until the first period makes
+    them, then the chosen grid values; given values from the start; ``target_std`` is the first
+    period's standard deviation of the targets; infinite degrees of freedom read ``None``."""
+    x, y, ep = _task_data(1.0, seed=0)
+    mix = EnvModelMixture(2, 1, zeta=0.5, target_spread=2.0, noise_dof=math.inf,
+                          generator=torch.Generator().manual_seed(0))  # fmt: skip
+    before = mix.settings()
+    assert before["lengthscale"] is None and before["prior_precision"] is None
+    assert before["target_std"] is None and before["noise_dof"] is None
+    assert before["zeta"] == 0.5 and before["target_spread"] == 2.0
+    mix.infer(x, y, ep)
+    after = mix.settings()
+    assert after["lengthscale"] in LENGTHSCALES and after["prior_precision"] in PRIOR_PRECISIONS
+    assert after["lengthscale"] == float(mix.features.lengthscale)
+    assert after["target_std"] == pytest.approx([float(y.double().std(correction=0))], rel=1e-5)
+    assert after["resolution"] == after["effective_resolution"] == 0.15
+    fixed = EnvModelMixture(2, 1, lengthscale=0.7, prior_precision=3.0, normalise=False)
+    assert fixed.settings()["lengthscale"] == 0.7 and fixed.settings()["prior_precision"] == 3.0
+    fixed.infer(x, y, ep)
+    assert fixed.settings()["target_std"] is None  # raw units: no scale taken
+
+
 @pytest.mark.parametrize(
     "x, y, error, match",
     [

@@ -66,6 +66,11 @@ def test_outputs_and_records(tmp_path):
         assert abs(sum(r["posterior"]) - 1) < 1e-9
         assert len(r["log_likelihood"]) == len(r["log_prior"])
     assert [r["cluster"] for r in records] == s["assignments"]
+    resolved = s["resolved"]  # what "auto" became on navigation, and the mixture's choices
+    assert (resolved["model"], resolved["explore"], resolved["explore_episodes"]) == (
+        "g1", "uniform", 1)  # fmt: skip
+    assert resolved["target_spread"] is None and resolved["noise_dof"] == 4.0
+    assert resolved == json.loads((tmp_path / "summary.json").read_text())["resolved"]
 
 
 def _recurring(sites: torch.Tensor, periods: int, seed: int) -> tuple[torch.Tensor, list[int]]:
@@ -257,6 +262,9 @@ def test_a_velocity_envs_reward_spread_is_the_mean_reward_difference_of_two_task
     assert r.method.mixture.target_spread == 2.0
     r = build_run(compose_config(*TINY, "method=llirl"), tmp_path / "nav")  # says nothing
     assert r.method.mixture.target_spread is None
+    s = build_run(compose_config(*hopper), tmp_path / "ran").train()  # the summary says it
+    assert s["resolved"]["model"] == "gr" and s["resolved"]["explore_episodes"] == 3
+    assert s["resolved"]["target_spread"] == pytest.approx(4 / 3)
 
 
 def test_fit_to_env_by_hand():

@@ -331,7 +331,23 @@ class LLIRL(LifelongMethod):
         assignments = [a + 1 for a in self.inference.assignments[:done]]
         # L after the last finished period: clusters opened by an unfinished one do not count.
         num_clusters = self.records[done - 1]["num_clusters"] if done else 0
-        return {"num_clusters": num_clusters, "assignments": assignments}
+        return {
+            "num_clusters": num_clusters,
+            "assignments": assignments,
+            "resolved": self.resolved(),
+        }
+
+    def resolved(self) -> dict[str, Any]:
+        """The settings the run judges its periods with, every ``auto`` replaced by what it
+        became on this env (:func:`~llirl.methods.env_fit.fit_to_env`) and the mixture's
+        choices from the data (:meth:`~llirl.mixture.MixtureBase.settings`): the summary's
+        ``resolved``, so that a run's files say what ``auto`` meant."""
+        return {
+            "model": self.kind,
+            "explore": self.explore,
+            "explore_episodes": self.explore_episodes,
+            **self.mixture.settings(),
+        }
 
 
 def env_explorer(env: Any, generator: torch.Generator, key: str) -> Any:

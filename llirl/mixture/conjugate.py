@@ -259,6 +259,30 @@ class EnvModelMixture(MixtureBase):
         ratio = self.y_norm.std.to(squared) / self.target_spread
         return squared * ratio.pow(2)
 
+    def settings(self) -> dict[str, Any]:
+        """:meth:`MixtureBase.settings`, and the family's own: the lengthscale and prior
+        precision (chosen by the first period's evidence where not given), the noise's degrees
+        of freedom (``None``: Gaussian), the resolution as given and as the next period is
+        judged at, and ``target_spread``, what the resolution is a fraction of (``None``: the
+        first period's spread, ``target_std``)."""
+        decided = self.prior.periods_seen > 0
+        lengthscale = float(self.features.lengthscale)
+        return {
+            **super().settings(),
+            "num_features": self.features.num_features,
+            "lengthscale": lengthscale if decided or not self.choose_lengthscale else None,
+            "prior_precision": (
+                self.prior_precision if decided or not self.choose_precision else None
+            ),
+            "noise_dof": self.noise_dof,
+            "min_sigma": self.min_sigma,
+            "resolution": self.resolution,
+            "resolution_clusters": self.resolution_clusters,
+            "effective_resolution": self.effective_resolution,
+            "distance": self.distance_rule,
+            "target_spread": self.target_spread,
+        }
+
     @property
     def effective_resolution(self) -> float:
         """The resolution the next period is judged at: ``resolution``, times ``L / L0`` once the

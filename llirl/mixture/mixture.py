@@ -9,6 +9,7 @@ Bayesian linear models on random features, an exact online posterior) and
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 from typing import Any, Protocol
 
@@ -201,6 +202,22 @@ class MixtureBase(nn.Module):
     def absorb(self, x: torch.Tensor, y: torch.Tensor, cluster: int) -> None:
         """Adds data known to come from ``cluster`` (see the family)."""
         raise NotImplementedError
+
+    def settings(self) -> dict[str, Any]:
+        """What this mixture judges a period with, as plain values for a run's files: the
+        settings as given, and those it decides from the data (a family's own, such as the
+        conjugate family's empirical-Bayes choices) once it has decided them, ``None`` before
+        the first period. ``target_std`` is the first period's standard deviation of each
+        target, the unit of the normalised models (``None`` before it, or unnormalised); an
+        infinite ``zeta`` reads ``"inf"``, which JSON has no number for."""
+        fitted = self.y_norm.fitted and self.y_norm.enabled
+        zeta = self.prior.zeta
+        return {
+            "zeta": zeta if math.isfinite(zeta) else "inf",
+            "likelihood": self.likelihood_mode,
+            "temperature": self.temperature,
+            "target_std": self.y_norm.std.tolist() if fitted else None,
+        }
 
     def posterior(self, log_likelihood: torch.Tensor, log_prior: torch.Tensor) -> torch.Tensor:
         """The posterior over clusters (eq. 16), normalised by log-sum-exp."""
