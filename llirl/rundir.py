@@ -136,6 +136,22 @@ def moved_settings(settings: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+#: The shipped env configs whose envs say nothing of how far apart their tasks lie: there
+#: ``method.mixture.target_spread: auto`` is ``null``, and a run saved before the setting existed
+#: computed what ``auto`` computes now.
+NO_SPREAD_ENVS: tuple[str, ...] = ("navigation/goal", "navigation/puddle", "navigation/both")
+
+
+def added_value(key: str, settings: dict[str, Any]) -> Any:
+    """The value of ``key`` (one of :data:`ADDED_SETTINGS`) that a run saved before it existed
+    computed as, from the run's flattened ``settings``: its neutral value, or, for
+    ``target_spread`` on an env of :data:`NO_SPREAD_ENVS`, ``auto`` (which is ``null`` there),
+    so that such a run resumes and pools with today's default without an override."""
+    if key == "method.mixture.target_spread" and settings.get("env.name") in NO_SPREAD_ENVS:
+        return "auto"
+    return ADDED_SETTINGS[key]
+
+
 def predates(settings: dict[str, Any], key: str) -> bool:
     """Whether a run's flattened ``settings`` (dotted keys) come from before ``key`` existed:
     they lack it but hold its parent's other settings (a run of another method family, which
@@ -164,9 +180,9 @@ def differing_settings(
     :data:`ADDED_SETTINGS` the saved ones lack counts as its neutral value, and a saved key of
     :data:`MOVED_SETTINGS` is read under its new key."""
     a, b = moved_settings(flat_settings(saved)), flat_settings(current)
-    for key, neutral in ADDED_SETTINGS.items():
+    for key in ADDED_SETTINGS:
         if key in b and predates(a, key):
-            a[key] = neutral
+            a[key] = added_value(key, a)
     keys = sorted(set(a) | set(b))
     free = [k for k in keys if k in RESUME_FREE_KEYS or k.split(".")[0] in RESUME_FREE_KEYS]
     return {k: (a.get(k), b.get(k)) for k in keys if k not in free and a.get(k) != b.get(k)}
@@ -448,6 +464,7 @@ __all__ = [
     "LOCK_FILE",
     "LOGS_DIR",
     "MOVED_SETTINGS",
+    "NO_SPREAD_ENVS",
     "REQUIRED_KEYS",
     "RESUME_FREE_KEYS",
     "RETURNS_FILE",
@@ -459,6 +476,7 @@ __all__ = [
     "RunDirInUse",
     "Status",
     "Summary",
+    "added_value",
     "atomic_write_bytes",
     "checkpoint_age",
     "checkpoint_name",

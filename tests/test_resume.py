@@ -254,6 +254,24 @@ def test_a_run_saved_before_the_joint_distance_resumes_under_the_fits_distance()
     assert differing_keys(saved, default) == {"method.mixture.distance": ("fits", "shared")}
 
 
+@pytest.mark.parametrize("env", ["navigation/goal", "navigation/puddle", "navigation/both"])
+def test_a_run_saved_before_the_tasks_spread_resumes_under_auto_where_the_env_gives_none(env):
+    """Without ``method.mixture.target_spread`` the resolution was a share of the first period's
+    spread (``null``). Navigation gives no spread of its own, so there ``auto`` is ``null``: the
+    config resumes under the default; on a locomotion env, which gives one, it is refused under
+    ``auto`` and resumes under ``null``, naming the key."""
+    from omegaconf import OmegaConf
+
+    for name, default in ((env, "auto"), ("locomotion/hopper_vel", None)):
+        current = compose_config(*RUN, "method=llirl", f"env={name}")
+        saved = OmegaConf.create(OmegaConf.to_container(current))
+        del saved.method.mixture["target_spread"]
+        expected = {} if default == "auto" else {"method.mixture.target_spread": (None, "auto")}
+        assert differing_keys(saved, current) == expected
+        current.method.mixture.target_spread = default
+        assert differing_keys(saved, current) == {}
+
+
 def test_nan_loss_stops_with_the_quantity_period_and_iteration(tmp_path):
     cfg = compose_config(*RUN, "method=ca", "logger=none")
     run = build_run(cfg, tmp_path)

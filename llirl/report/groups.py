@@ -25,7 +25,14 @@ import pandas as pd
 from llirl.report.paper import env_sort_key, method_sort_key
 from llirl.report.protocol import PROTOCOL_SETTINGS, Protocol, pooled_protocol, run_protocol
 from llirl.report.runs import Run
-from llirl.rundir import ADDED_SETTINGS, RESUME_FREE_KEYS, flat_settings, moved_settings, predates
+from llirl.rundir import (
+    ADDED_SETTINGS,
+    RESUME_FREE_KEYS,
+    added_value,
+    flat_settings,
+    moved_settings,
+    predates,
+)
 
 log = logging.getLogger(__name__)
 
@@ -98,11 +105,8 @@ RESOLUTION_CLUSTERS = 3
 #: ``method.mixture.distance``'s default (the same config; a test holds the two equal).
 DISTANCE = "shared"
 
-#: ``method.mixture.target_spread``'s default (the same config; a test holds the two equal), and
-#: the env configs whose envs say how far apart their tasks lie (``task_reward_spread``): on any
-#: other env the default is the first period's spread, what a run made before the setting took.
+#: ``method.mixture.target_spread``'s default (the same config; a test holds the two equal).
 TARGET_SPREAD = "auto"
-SPREAD_ENVS = ("locomotion/",)
 
 #: Settings a run without a resolution (``method.mixture.resolution: 0``, the exact evidence)
 #: never reads: such runs compute alike whatever their values, and pool as the default's.
@@ -138,11 +142,9 @@ BACKFILLED_SETTINGS: dict[str, Callable[[Run], Any]] = {
     ),
     # (without a resolution no distance is read: IDLE_WITHOUT_RESOLUTION then pools the run)
     "method.mixture.distance": lambda run: ADDED_SETTINGS["method.mixture.distance"],
-    # only the locomotion envs say how far apart their tasks lie: elsewhere "auto" is null
-    "method.mixture.target_spread": lambda run: (
-        ADDED_SETTINGS["method.mixture.target_spread"]
-        if str(flat_settings(run.config or {}).get("env.name", "")).startswith(SPREAD_ENVS)
-        else TARGET_SPREAD
+    # navigation says nothing of how far apart its tasks lie: there "auto" is null
+    "method.mixture.target_spread": lambda run: added_value(
+        "method.mixture.target_spread", flat_settings(run.config or {})
     ),
 }
 
