@@ -177,8 +177,9 @@ def differing_settings(
     """Dotted keys whose values differ between a run's saved settings and the current ones
     (nested plain containers, interpolations resolved), each with its saved and its current
     value (a key one of them lacks: ``None``). Resume-free keys are left out, a key of
-    :data:`ADDED_SETTINGS` the saved ones lack counts as its neutral value, and a saved key of
-    :data:`MOVED_SETTINGS` is read under its new key."""
+    :data:`ADDED_SETTINGS` the saved ones lack counts as what such a run computed
+    (:func:`added_value`), and a saved key of :data:`MOVED_SETTINGS` is read under its new
+    key."""
     a, b = moved_settings(flat_settings(saved)), flat_settings(current)
     for key in ADDED_SETTINGS:
         if key in b and predates(a, key):
