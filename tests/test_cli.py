@@ -35,6 +35,15 @@ def test_command_writes_the_contract_files(tmp_path):
     assert "mean return" in proc.stdout
     log = (tmp_path / "lifelong.log").read_text()  # the run's lines are in its log
     assert "mean return" in log and "status complete" in log
+    # a line per period, and once what LLIRL's auto settings became (the summary's resolved)
+    returns = np.load(tmp_path / "returns.npy")
+    for period in (1, 2):
+        line = next(x for x in log.splitlines() if f"period {period} of 2 (task [" in x)
+        assert f"mean return {returns[period - 1].mean():.2f}" in line, line
+        assert f"cluster {summary['assignments'][period - 1]} of " in line, line
+    settings = next(x for x in log.splitlines() if "settings on this env: " in x)
+    assert f"model {summary['resolved']['model']}, " in settings
+    assert "period 1 of 2" not in proc.stderr + proc.stdout  # the terminal keeps its bar only
 
 
 def test_unknown_names_list_the_valid_ones(tmp_path):

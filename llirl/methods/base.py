@@ -113,6 +113,7 @@ class LifelongMethod:
     - :meth:`state_dict` / :meth:`load_state_dict`: everything it keeps between periods, so
       that a checkpoint taken after a period restores it exactly.
     - :meth:`summary`: the method's fields of ``summary.json``.
+    - :meth:`period_note`: what the method did in a period, for the run's log.
     """
 
     #: The name used in ``summary.json`` and in ``method=`` on the command line.
@@ -164,3 +165,8 @@ class LifelongMethod:
     def summary(self) -> dict[str, Any]:
         """``num_clusters`` and ``assignments``; ``None`` for methods without clusters."""
         return {"num_clusters": None, "assignments": None}
+
+    def period_note(self, period: int) -> str:
+        """What the method did in ``period`` (0-based), in words for the run's log line of
+        that period (``lifelong.log``); empty for nothing to add."""
+        return ""

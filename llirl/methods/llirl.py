@@ -337,6 +337,17 @@ class LLIRL(LifelongMethod):
             "resolved": self.resolved(),
         }
 
+    def period_note(self, period: int) -> str:
+        """The period's cluster (and whether it opened it), the library's size and the policy
+        the period started from (``clusters.jsonl``'s ``start``)."""
+        if period >= len(self.records):
+            return ""
+        record = self.records[period]
+        return (
+            f"cluster {record['cluster']} of {record['num_clusters']}"
+            f"{' (new)' if record['expanded'] else ''}, started from {record['start']}"
+        )
+
     def resolved(self) -> dict[str, Any]:
         """The settings the run judges its periods with, every ``auto`` replaced by what it
         became on this env (:func:`~llirl.methods.env_fit.fit_to_env`) and the mixture's

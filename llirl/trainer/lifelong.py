@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 from omegaconf import DictConfig
 from torchrl.envs import TransformedEnv
@@ -379,4 +380,35 @@ class RunPersister:
                 raise NumericalError(f"policy parameter {name}", period + 1)
         run.wall_time_s = run.elapsed()
         run.store.save(run.state_dict(), period)
-        run.write_files("running")
+        summary = run.write_files("running")
+        log.info(period_line(run, period))
+        resolved = summary.get("resolved")
+        if period == 0 and isinstance(resolved, dict):  # what "auto" became, once a run
+            words = ", ".join(f"{k} {_plain(v)}" for k, v in resolved.items())
+            log.info("settings on this env: %s", words)
+
+
+def period_line(run: LifelongRun, period: int) -> str:
+    """The run log's line for a finished ``period`` (0-based): its task, the mean return over
+    its iterations and that of its first and last, what the method did, and the run's wall
+    time so far."""
+    st = run.state
+    returns = st.returns[period]
+    task = _plain(run.schedule.tasks[period].tolist())
+    line = (
+        f"period {period + 1} of {st.num_periods} (task {task}): mean return "
+        f"{float(np.mean(returns)):.2f}, first iteration {float(returns[0]):.2f}, last "
+        f"{float(returns[-1]):.2f}"
+    )
+    note = run.method.period_note(period)
+    return f"{line}{'; ' + note if note else ''}; {run.wall_time_s:.1f} s into the run"
+
+
+def _plain(value: Any) -> str:
+    """A setting's value for a log line, in the configuration's words: floats to four
+    significant digits, ``None`` as ``null``, lists alike."""
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    if isinstance(value, list):
+        return "[" + ", ".join(_plain(v) for v in value) + "]"
+    return "null" if value is None else str(value)
