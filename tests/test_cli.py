@@ -39,7 +39,7 @@ def test_command_writes_the_contract_files(tmp_path):
     returns = np.load(tmp_path / "returns.npy")
     for period in (1, 2):
         line = next(x for x in log.splitlines() if f"period {period} of 2 (task [" in x)
-        assert f"mean return {returns[period - 1].mean():.2f}" in line, line
+        assert f"return {returns[period - 1].mean():.2f} over its iterations" in line, line
         assert f"cluster {summary['assignments'][period - 1]} of " in line, line
     settings = next(x for x in log.splitlines() if "settings on this env: " in x)
     assert f"model {summary['resolved']['model']}, " in settings

@@ -396,9 +396,9 @@ def period_line(run: LifelongRun, period: int) -> str:
     returns = st.returns[period]
     task = _plain(run.schedule.tasks[period].tolist())
     line = (
-        f"period {period + 1} of {st.num_periods} (task {task}): mean return "
-        f"{float(np.mean(returns)):.2f}, first iteration {float(returns[0]):.2f}, last "
-        f"{float(returns[-1]):.2f}"
+        f"period {period + 1} of {st.num_periods} (task {task}): return "
+        f"{float(np.mean(returns)):.2f} over its iterations (first {float(returns[0]):.2f}, "
+        f"last {float(returns[-1]):.2f})"
     )
     note = run.method.period_note(period)
     return f"{line}{'; ' + note if note else ''}; {run.wall_time_s:.1f} s into the run"
