@@ -186,7 +186,22 @@ def differing_settings(
             a[key] = added_value(key, a)
     keys = sorted(set(a) | set(b))
     free = [k for k in keys if k in RESUME_FREE_KEYS or k.split(".")[0] in RESUME_FREE_KEYS]
-    return {k: (a.get(k), b.get(k)) for k in keys if k not in free and a.get(k) != b.get(k)}
+    return {
+        k: (a.get(k), b.get(k))
+        for k in keys
+        if k not in free and a.get(k) != b.get(k) and not computes_alike(k, a.get(k), b.get(k), b)
+    }
+
+
+def computes_alike(key: str, saved: Any, current: Any, settings: dict[str, Any]) -> bool:
+    """Whether two values of ``key`` compute the same run under ``settings`` (flattened):
+    ``target_spread``'s ``auto`` and ``null`` on an env of :data:`NO_SPREAD_ENVS`, which gives
+    no spread, so that ``auto`` is ``null`` there."""
+    return (
+        key == "method.mixture.target_spread"
+        and settings.get("env.name") in NO_SPREAD_ENVS
+        and {saved, current} <= {"auto", None}
+    )
 
 
 #: ``summary.json``'s ``status``: only ``"complete"`` means every period is finished.
@@ -482,6 +497,7 @@ __all__ = [
     "checkpoint_age",
     "checkpoint_name",
     "commit",
+    "computes_alike",
     "differing_settings",
     "file_mode",
     "flat_settings",

@@ -73,6 +73,21 @@ def test_outputs_and_records(tmp_path):
     assert resolved == json.loads((tmp_path / "summary.json").read_text())["resolved"]
 
 
+def test_the_summary_says_what_the_last_finished_period_judged_with(tmp_path):
+    """A period that changes the mixture (here one more cluster, so a resolution that grows past
+    one cluster grows) leaves the summary's ``resolved`` as of the last finished period until
+    it ends: an interrupted run's summary describes its checkpoint."""
+    r, s = run(tmp_path, "method=llirl", "method.zeta=inf", "method.mixture.resolution_clusters=1")
+    before = s["resolved"]
+    assert before["effective_resolution"] == pytest.approx(0.15 * s["num_clusters"])
+    x = torch.rand(64, r.method.mixture.in_dim)
+    r.method.mixture.infer(x, torch.rand(64, r.method.mixture.out_dim))  # a period under way
+    assert r.method.resolved()["effective_resolution"] > before["effective_resolution"]
+    assert r.method.summary()["resolved"] == before
+    r.method.on_period_end(2)
+    assert r.method.summary()["resolved"] == r.method.resolved()
+
+
 def _recurring(sites: torch.Tensor, periods: int, seed: int) -> tuple[torch.Tensor, list[int]]:
     g = torch.Generator().manual_seed(seed)
     rest = torch.randint(0, len(sites), (periods - len(sites),), generator=g)

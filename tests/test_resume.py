@@ -270,6 +270,34 @@ def test_a_run_saved_before_the_tasks_spread_resumes_under_auto_where_the_env_gi
         assert differing_keys(saved, current) == expected
         current.method.mixture.target_spread = default
         assert differing_keys(saved, current) == {}
+    # on navigation null and auto compute alike: either resumes the other's run
+    null = "method.mixture.target_spread=null"
+    current = compose_config(*RUN, "method=llirl", f"env={env}", null)
+    saved = OmegaConf.create(OmegaConf.to_container(current))
+    del saved.method.mixture["target_spread"]
+    assert differing_keys(saved, current) == {}
+    auto = compose_config(*RUN, "method=llirl", f"env={env}")
+    assert differing_keys(auto, current) == differing_keys(current, auto) == {}
+    current.method.mixture.target_spread = 2.0  # a number is a run of its own
+    assert differing_keys(auto, current) == {"method.mixture.target_spread": ("auto", 2.0)}
+
+
+def test_the_envs_said_to_give_no_spread_are_the_shipped_envs_that_give_none():
+    """``NO_SPREAD_ENVS`` (where ``target_spread``'s ``auto`` and ``null`` compute alike) is
+    every shipped env config whose env says nothing of how far apart its tasks' rewards lie."""
+    from llirl.commandline import group_options
+    from llirl.envs.traits import task_reward_spread
+    from llirl.rundir import NO_SPREAD_ENVS
+    from llirl.trainer.build import build_env
+    from tests.conftest import CONF
+
+    none = []
+    for name in group_options(CONF, "env"):
+        cfg = compose_config(*RUN, f"env={name}")
+        env = build_env(cfg, 1, torch.Generator().manual_seed(0), torch.device("cpu"))
+        if task_reward_spread(env) is None:
+            none.append(cfg.env.name)
+    assert sorted(none) == sorted(NO_SPREAD_ENVS)
 
 
 def test_nan_loss_stops_with_the_quantity_period_and_iteration(tmp_path):

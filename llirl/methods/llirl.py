@@ -177,6 +177,10 @@ class LLIRL(LifelongMethod):
         #: each record as stored in the checkpoints (:func:`~llirl.storage.json_tensor`), made
         #: once: a record does not change after its period
         self._stored_records: list[torch.Tensor] = []
+        #: :meth:`resolved` as of the last finished period (the summary's ``resolved``): a
+        #: summary written in the middle of a period describes the checkpoint, not the
+        #: mixture that period is changing
+        self._resolved: dict[str, Any] = {}
 
     def setup(self, run: RunContext) -> None:
         super().setup(run)
@@ -224,6 +228,10 @@ class LLIRL(LifelongMethod):
             on_result=self._record,
         )
         self.write_back = PolicyWriteBackHook(self.library, run.actor, run.optimizer)
+        self._resolved = self.resolved()
+
+    def on_period_end(self, period: int) -> None:
+        self._resolved = self.resolved()
 
     def _comparison(self, run: RunContext) -> PolicyComparison | None:
         """The start comparison (``start="compare"``): one batch per candidate on the run's
@@ -322,6 +330,7 @@ class LLIRL(LifelongMethod):
         stored = state["records"]
         self.records = [r if isinstance(r, dict) else from_json_tensor(r) for r in stored]
         self._stored_records = [json_tensor(r) if isinstance(r, dict) else r for r in stored]
+        self._resolved = self.resolved()
         # The records file may hold a line of the period the run was interrupted in.
         text = "".join(strict_json(r) + "\n" for r in self.records)
         (self.run.run_dir / CLUSTERS_FILE).write_text(text)
@@ -334,7 +343,7 @@ class LLIRL(LifelongMethod):
         return {
             "num_clusters": num_clusters,
             "assignments": assignments,
-            "resolved": self.resolved(),
+            "resolved": dict(self._resolved),
         }
 
     def period_note(self, period: int) -> str:
@@ -351,8 +360,9 @@ class LLIRL(LifelongMethod):
     def resolved(self) -> dict[str, Any]:
         """The settings the run judges its periods with, every ``auto`` replaced by what it
         became on this env (:func:`~llirl.methods.env_fit.fit_to_env`) and the mixture's
-        choices from the data (:meth:`~llirl.mixture.MixtureBase.settings`): the summary's
-        ``resolved``, so that a run's files say what ``auto`` meant."""
+        choices from the data (:meth:`~llirl.mixture.MixtureBase.settings`), as the mixture
+        stands now; the summary's ``resolved`` is this as of the last finished period, so that
+        a run's files say what ``auto`` meant."""
         return {
             "model": self.kind,
             "explore": self.explore,

@@ -278,8 +278,10 @@ class EnvModelMixture(MixtureBase):
             "min_sigma": self.min_sigma,
             "resolution": self.resolution,
             "resolution_clusters": self.resolution_clusters,
-            "effective_resolution": self.effective_resolution,
+            # rounded: a product such as 0.15 * 6 / 3 reads 0.8999999999999999 unrounded
+            "effective_resolution": round(self.effective_resolution, 12),
             "distance": self.distance_rule,
+            "candidates": self.candidates,
             "target_spread": self.target_spread,
         }
 

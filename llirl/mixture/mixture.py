@@ -214,8 +214,10 @@ class MixtureBase(nn.Module):
         zeta = self.prior.zeta
         return {
             "zeta": zeta if math.isfinite(zeta) else "inf",
+            "hard_counts": self.prior.hard_counts,
             "likelihood": self.likelihood_mode,
             "temperature": self.temperature,
+            "normalise": self.y_norm.enabled,
             "target_std": self.y_norm.std.tolist() if fitted else None,
         }
 

@@ -381,11 +381,14 @@ class RunPersister:
         run.wall_time_s = run.elapsed()
         run.store.save(run.state_dict(), period)
         summary = run.write_files("running")
-        log.info(period_line(run, period))
-        resolved = summary.get("resolved")
-        if period == 0 and isinstance(resolved, dict):  # what "auto" became, once a run
-            words = ", ".join(f"{k} {_plain(v)}" for k, v in resolved.items())
-            log.info("settings on this env: %s", words)
+        try:  # the period is saved: a method's note that fails must not fail the run
+            log.info(period_line(run, period))
+            resolved = summary.get("resolved")
+            if period == 0 and isinstance(resolved, dict):  # what "auto" became, once a run
+                words = ", ".join(f"{k} {_plain(v)}" for k, v in resolved.items())
+                log.info("settings on this env: %s", words)
+        except Exception as exc:  # reported, and the run goes on
+            log.warning("period %d's log line failed: %s: %s", period + 1, type(exc).__name__, exc)
 
 
 def period_line(run: LifelongRun, period: int) -> str:
