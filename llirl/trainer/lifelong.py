@@ -409,7 +409,9 @@ def period_line(run: LifelongRun, period: int) -> str:
 
 def _plain(value: Any) -> str:
     """A setting's value for a log line, in the configuration's words: floats to four
-    significant digits, ``None`` as ``null``, lists alike."""
+    significant digits, ``None`` as ``null``, booleans as ``true`` / ``false``, lists alike."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
     if isinstance(value, float):
         return f"{value:.4g}"
     if isinstance(value, list):
