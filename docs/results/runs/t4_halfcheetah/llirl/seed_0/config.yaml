@@ -16,6 +16,7 @@ method:
     min_sigma: 0.05
     noise_dof: auto
     resolution: 0.15
+    target_spread: auto
     resolution_clusters: 3
     distance: shared
     candidates: 64
