@@ -142,14 +142,21 @@ def moved_settings(settings: dict[str, Any]) -> dict[str, Any]:
 NO_SPREAD_ENVS: tuple[str, ...] = ("navigation/goal", "navigation/puddle", "navigation/both")
 
 
+def canonical_setting(key: str, value: Any, settings: dict[str, Any]) -> Any:
+    """``value`` of ``key`` as the run of flattened ``settings`` computes it, so that two values
+    that compute alike compare (and pool) as one: ``target_spread``'s ``null`` is ``auto`` on an
+    env of :data:`NO_SPREAD_ENVS`, which gives no spread; any other value is itself."""
+    if key == "method.mixture.target_spread" and value is None:
+        return "auto" if settings.get("env.name") in NO_SPREAD_ENVS else None
+    return value
+
+
 def added_value(key: str, settings: dict[str, Any]) -> Any:
     """The value of ``key`` (one of :data:`ADDED_SETTINGS`) that a run saved before it existed
-    computed as, from the run's flattened ``settings``: its neutral value, or, for
-    ``target_spread`` on an env of :data:`NO_SPREAD_ENVS`, ``auto`` (which is ``null`` there),
-    so that such a run resumes and pools with today's default without an override."""
-    if key == "method.mixture.target_spread" and settings.get("env.name") in NO_SPREAD_ENVS:
-        return "auto"
-    return ADDED_SETTINGS[key]
+    computed as, from the run's flattened ``settings``: its neutral value, as
+    :func:`canonical_setting` reads it (``target_spread`` on navigation: ``auto``), so that
+    such a run resumes and pools with today's default without an override."""
+    return canonical_setting(key, ADDED_SETTINGS[key], settings)
 
 
 def predates(settings: dict[str, Any], key: str) -> bool:
@@ -178,8 +185,8 @@ def differing_settings(
     (nested plain containers, interpolations resolved), each with its saved and its current
     value (a key one of them lacks: ``None``). Resume-free keys are left out, a key of
     :data:`ADDED_SETTINGS` the saved ones lack counts as what such a run computed
-    (:func:`added_value`), and a saved key of :data:`MOVED_SETTINGS` is read under its new
-    key."""
+    (:func:`added_value`), a saved key of :data:`MOVED_SETTINGS` is read under its new key,
+    and values that compute alike (:func:`canonical_setting`) do not differ."""
     a, b = moved_settings(flat_settings(saved)), flat_settings(current)
     for key in ADDED_SETTINGS:
         if key in b and predates(a, key):
@@ -189,19 +196,8 @@ def differing_settings(
     return {
         k: (a.get(k), b.get(k))
         for k in keys
-        if k not in free and a.get(k) != b.get(k) and not computes_alike(k, a.get(k), b.get(k), b)
+        if k not in free and canonical_setting(k, a.get(k), a) != canonical_setting(k, b.get(k), b)
     }
-
-
-def computes_alike(key: str, saved: Any, current: Any, settings: dict[str, Any]) -> bool:
-    """Whether two values of ``key`` compute the same run under ``settings`` (flattened):
-    ``target_spread``'s ``auto`` and ``null`` on an env of :data:`NO_SPREAD_ENVS`, which gives
-    no spread, so that ``auto`` is ``null`` there."""
-    return (
-        key == "method.mixture.target_spread"
-        and settings.get("env.name") in NO_SPREAD_ENVS
-        and {saved, current} <= {"auto", None}
-    )
 
 
 #: ``summary.json``'s ``status``: only ``"complete"`` means every period is finished.
@@ -494,10 +490,10 @@ __all__ = [
     "Summary",
     "added_value",
     "atomic_write_bytes",
+    "canonical_setting",
     "checkpoint_age",
     "checkpoint_name",
     "commit",
-    "computes_alike",
     "differing_settings",
     "file_mode",
     "flat_settings",

@@ -550,6 +550,20 @@ def test_a_run_made_before_the_tasks_spread_pools_only_where_the_env_gives_none(
     assert sum(label.startswith("llirl") for label in labels) == rows
 
 
+@pytest.mark.parametrize(("env", "rows"), [("navigation/goal", 1), ("locomotion/hopper_vel", 2)])
+def test_target_spread_null_and_auto_pool_where_they_compute_alike(tmp_path, env, rows):
+    """On navigation, which gives no spread, ``target_spread: null`` is what ``auto`` computes:
+    one row; on a locomotion env the two are different experiments."""
+    for seed, spread in enumerate((None, "auto")):
+        mixture = {"resolution": 0.15, "target_spread": spread}
+        make_run(tmp_path / "runs", f"r{seed}", method="llirl", env=env, seed=seed,
+                 method_settings={"zeta": 1e-9, "mixture": mixture}, num_clusters=2,
+                 assignments=[1, 2, 1, 2])  # fmt: skip
+    _, built = report(tmp_path)
+    labels = [line.strip("|").split("|")[0].strip() for line in built.clusters.splitlines()]
+    assert sum(label.startswith("llirl") for label in labels) == rows
+
+
 def test_runs_without_a_resolution_pool_whatever_the_settings_they_never_read(tmp_path):
     """``resolution: 0`` reads neither a distance nor ``resolution_clusters``: two such runs
     that differ only there make one row; two at a resolution that differ there make two."""

@@ -30,7 +30,7 @@ The rules, each measured on the envs named (docs/methods/llirl.md has the figure
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from llirl.choices import AUTO
@@ -70,6 +70,12 @@ class EnvFit:
     noise_dof: float
     prior_precision: float | None
     target_spread: float | None = None
+
+
+def for_model(fit: EnvFit, kind: str) -> EnvFit:
+    """``fit`` for a model of ``kind``: the env's ``target_spread`` is a spread of rewards, so
+    it stays only where every output the model predicts is a reward (:data:`REWARD_MODELS`)."""
+    return fit if kind in REWARD_MODELS else replace(fit, target_spread=None)
 
 
 def fit_to_env(env: Any) -> EnvFit:

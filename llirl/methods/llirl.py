@@ -30,7 +30,7 @@ from llirl.choices import (
 from llirl.collectors.episodes import EpisodeCollector
 from llirl.errors import ConfigError
 from llirl.methods.base import LifelongMethod, RunContext
-from llirl.methods.env_fit import REWARD_MODELS, EnvFit, fit_to_env, resolve
+from llirl.methods.env_fit import EnvFit, fit_to_env, for_model, resolve
 from llirl.methods.library import PolicyLibrary, as_names, check_entries
 from llirl.methods.llirl_hooks import ClusterInferenceHook, NewPolicyInit, PolicyWriteBackHook
 from llirl.methods.start_rule import PolicyComparison, StartRule
@@ -259,11 +259,9 @@ class LLIRL(LifelongMethod):
         settings (a partial's ``noise_dof``, ``prior_precision``, ``target_spread``) taken from
         ``fit``; the env's spread of the rewards only where every output ``kind`` predicts is a
         reward."""
-        family = self.family
+        family, fit = self.family, for_model(fit, kind)
         if isinstance(family, functools.partial):  # its "auto" keywords: the fit's values
             given = {k: getattr(fit, k) if v == AUTO else v for k, v in family.keywords.items()}
-            if family.keywords.get("target_spread") == AUTO and kind not in REWARD_MODELS:
-                given["target_spread"] = None
             family = functools.partial(family.func, *family.args, **given)
         models = make_generator(seed, "models")
         return family(*dims, generator=models, device=device, **self.mixture_settings)

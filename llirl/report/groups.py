@@ -29,6 +29,7 @@ from llirl.rundir import (
     ADDED_SETTINGS,
     RESUME_FREE_KEYS,
     added_value,
+    canonical_setting,
     flat_settings,
     moved_settings,
     predates,
@@ -157,7 +158,7 @@ def run_settings(run: Run) -> dict[str, Any]:
             flat[key] = value(run)
     if flat.get("method.mixture.resolution") == 0:
         flat.update({k: v for k, v in IDLE_WITHOUT_RESOLUTION.items() if k in flat})
-    settings = {k: v for k, v in flat.items() if not _ignored(k)}
+    settings = {k: canonical_setting(k, v, flat) for k, v in flat.items() if not _ignored(k)}
     for key, summary_key in SUMMARY_SETTINGS.items():
         if summary_key in run.summary:
             settings[key] = run.summary[summary_key]
