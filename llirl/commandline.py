@@ -75,8 +75,12 @@ def precheck(overrides: Sequence[str], conf_dir: str | Path, config_name: str) -
     configs = []
     GlobalHydra.instance().clear()
     with initialize_config_dir(config_dir=str(Path(conf_dir).resolve()), version_base="1.3"):
+        swept = [o for o in parsed if o.is_sweep_override()]
         for variant in _variants(parsed):
-            cfg = _compose(config_name, variant)
+            try:
+                cfg = _compose(config_name, variant)
+            except ConfigError as exc:
+                raise _in_sweep(exc, variant, swept, config_name) from None
             check_added_keys(cfg, [o for o in parsed if o.is_add() or o.is_force_add()], conf_dir)
             configs.append(cfg)
     GlobalHydra.instance().clear()
@@ -98,11 +102,47 @@ def _variants(parsed: list[Override]) -> Iterator[list[str]]:
             yield [*first[:i], option, *first[i + 1 :]]
 
 
+def _in_sweep(
+    exc: ConfigError, variant: list[str], swept: list[Override], config_name: str
+) -> ConfigError:
+    """``exc`` with the config choice of the run it arose in (``method=ca``) and one that has the
+    setting, where a sweep over a group's options meets a setting some of them lack; ``exc``
+    itself where no option has it (a typo) or no group is swept."""
+    for override in swept:
+        group = override.get_key_element()
+        if group not in CHOICE_GROUPS:
+            continue
+        at = next((i for i, item in enumerate(variant) if item.startswith(f"{group}=")), None)
+        if at is None:
+            continue
+        for option in override.sweep_string_iterator():
+            other = [*variant[:at], f"{group}={option}", *variant[at + 1 :]]
+            if other == variant:
+                continue
+            try:
+                compose(config_name, overrides=other)
+            except (HydraException, OmegaConfBaseException):
+                continue
+            reason = str(exc).removeprefix(f"{exc.key}: ")
+            return ConfigError(
+                exc.key,
+                f"{reason} with {variant[at]} ({group}={option} has it): a sweep runs every "
+                "combination, so sweep a setting of some options in a command of their own",
+            )
+    return exc
+
+
 def _compose(config_name: str, overrides: list[str]) -> DictConfig:
     try:
         return compose(config_name, overrides=overrides)
     except (HydraException, OmegaConfBaseException) as exc:
-        raise _as_config_error(exc) from None
+        error = _as_config_error(exc)
+        # a missing node (``method.mixture`` under CA) is named by the key typed below it
+        typed = [o.partition("=")[0].lstrip("+~") for o in overrides]
+        below = [key for key in typed if key.startswith(f"{error.key}.")]
+        if len(below) == 1 and str(error).endswith("no such setting"):
+            error = ConfigError(below[0], "no such setting")
+        raise error from None
 
 
 def _as_config_error(exc: Exception) -> ConfigError:

@@ -30,7 +30,10 @@ def main(cfg: DictConfig) -> None:
         print(f"error: {exc}", file=sys.stderr)
         sys.exit(2)
     print(report.table)
-    print(f"{report.num_runs} runs; wrote {len(report.files)} files to {report.out}")
+    removed = ""
+    if report.removed:
+        removed = f"; removed {len(report.removed)} that an earlier report wrote there"
+    print(f"{report.num_runs} runs; wrote {len(report.files)} files to {report.out}{removed}")
 
 
 def cli() -> None:

@@ -32,6 +32,17 @@ QUICK = [*TINY, "eval.every=0", "progress=false"]
         (["env=locomotion/hopper_vel", "env.velocity_rang=[0,1]"],
          "env.velocity_rang: no such setting; did you mean env.velocity_range?"),
         (["seed=[1"], "seed: cannot be read in 'seed=[1'"),
+        # a node the method lacks is named by the key typed below it
+        (["method=ca", "method.mixture.resolution=0.1"],
+         "method.mixture.resolution: no such setting"),
+        # a sweep over methods meets a setting of one of them: the run, and who has it
+        (["method=llirl,ca", "method.zeta=0.1"], "method.zeta: no such setting with "
+         "method=ca (method=llirl has it): a sweep runs every combination"),
+        (["method=ca,llirl", "seed=0,1", "method.mixture.resolution=0.1,0.2"],
+         "method.mixture.resolution: no such setting with method=ca (method=llirl has it)"),
+        # a typo no option has is a typo, sweep or not
+        (["method=llirl,ca", "method.zetaa=0.1"],
+         "method.zetaa: no such setting; did you mean method.zeta?"),
     ],
 )  # fmt: skip
 def test_precheck_refuses_in_one_line_naming_the_setting(overrides, message):

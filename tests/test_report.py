@@ -6,6 +6,7 @@ import csv
 import json
 import logging
 import os
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -441,31 +442,55 @@ def test_settings_that_do_not_change_results_do_not_split_rows(tmp_path):
     assert row["seeds"] == "0;1" and row["method"] == "maml"
 
 
-def test_no_text_of_any_figure_is_cut(tmp_path, monkeypatch):
+#: A sweep over two mixture settings: the row labels a user's own sweep gives, long enough to
+#: crowd a legend or a bar chart's tick labels.
+SWEEP = {
+    "mixture": {"resolution": 0.15, "distance": "joint", "resolution_clusters": 0},
+}
+SWEEP_OTHER = {
+    "mixture": {"resolution": 0.25, "distance": "shared", "resolution_clusters": 3},
+}
+
+
+@pytest.mark.parametrize("labels", ["methods", "a sweep's settings"])
+def test_no_text_of_any_figure_is_cut_nor_its_axes_squeezed(tmp_path, monkeypatch, labels):
+    """Every figure keeps its text inside its edges and its axes a readable size (constrained
+    layout gives up, with a warning, when a legend or tick labels leave the axes no room),
+    with the methods' short names and with the long labels of a sweep over settings."""
+    import warnings
+
     import llirl.report.build as build
     from llirl.report.figures import text_outside
 
     cut: dict[str, list[str]] = {}
+    squeezed: dict[str, list[tuple[float, float]]] = {}
     save = build.save_figure
 
     def checked(fig, stem, formats):
         cut[stem.name] = text_outside(fig)
+        sizes = [(ax.get_position().width, ax.get_position().height) for ax in fig.axes
+                 if ax.get_label() != "<colorbar>"]  # fmt: skip
+        squeezed[stem.name] = [size for size in sizes if min(size) < 0.3]
         return save(fig, stem, formats)
 
     monkeypatch.setattr(build, "save_figure", checked)
     for seed in (0, 1):
-        make_run(tmp_path / "runs", f"ca{seed}", seed=seed)
-        make_run(tmp_path / "runs", f"llirl{seed}", method="llirl", seed=seed,
-                 returns=RETURNS + 1.0, num_clusters=2, assignments=[1, 2, 1, 2])  # fmt: skip
-    report(tmp_path)
-    assert {
-        "curves_navigation_goal",
-        "periods_navigation_goal",
-        "clusters_map_llirl_goal_s0",
-        "time_to_threshold_navigation_goal",
-        "jumpstart_navigation_goal",
-    } <= set(cut)
+        if labels == "methods":
+            make_run(tmp_path / "runs", f"ca{seed}", seed=seed)
+            make_run(tmp_path / "runs", f"llirl{seed}", method="llirl", seed=seed,
+                     returns=RETURNS + 1.0, num_clusters=2, assignments=[1, 2, 1, 2])  # fmt: skip
+            continue
+        for name, settings, shift in (("a", SWEEP, 0.0), ("b", SWEEP_OTHER, 1.0)):
+            make_run(tmp_path / "runs", f"{name}{seed}", method="llirl", seed=seed,
+                     returns=RETURNS + shift, num_clusters=2, assignments=[1, 2, 1, 2],
+                     method_settings={"zeta": 1e-9, **settings})  # fmt: skip
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", message=".*constrained_layout not applied.*")
+        report(tmp_path)
+    kinds = {name.split("_navigation")[0].split("_llirl")[0] for name in cut}
+    assert {"curves", "periods", "clusters_map", "time_to_threshold", "jumpstart"} <= kinds
     assert not any(cut.values()), {k: v for k, v in cut.items() if v}
+    assert not any(squeezed.values()), {k: v for k, v in squeezed.items() if v}
 
 
 def test_identical_rows_are_said_to_be_identical(tmp_path):
@@ -578,3 +603,34 @@ def test_runs_without_a_resolution_pool_whatever_the_settings_they_never_read(tm
         _, built = report(root)
         labels = [line.strip("|").split("|")[0].strip() for line in built.clusters.splitlines()]
         assert sum(label.startswith("llirl") for label in labels) == rows
+
+
+def test_a_report_removes_what_an_earlier_report_wrote_there_and_nothing_else(tmp_path):
+    """A row that is gone takes its figures with it; a file of the user's and a manifest line
+    pointing outside the directory are left alone."""
+    from llirl.report.build import MANIFEST
+
+    for seed in (0, 1):
+        make_run(tmp_path / "runs", f"ca{seed}", seed=seed)
+        make_run(tmp_path / "runs", f"llirl{seed}", method="llirl", seed=seed,
+                 num_clusters=2, assignments=[1, 2, 1, 2])  # fmt: skip
+    out, first = report(tmp_path)
+    assert not first.removed
+    listed = (out / MANIFEST).read_text().splitlines()
+    assert "table.md" in listed and "clusters_map_llirl_goal_s1.png" in listed
+    assert sorted(line for line in listed if not line.startswith("#")) == sorted(
+        p.relative_to(out).as_posix() for p in first.files if p.name != MANIFEST
+    )
+    (out / "notes.md").write_text("mine")
+    outside = tmp_path / "outside.txt"
+    outside.write_text("not the report's")
+    with open(out / MANIFEST, "a") as f:
+        f.write(f"../outside.txt\n{outside}\n")
+
+    shutil.rmtree(tmp_path / "runs" / "llirl1")  # seed 1 of LLIRL is gone
+    _, second = report(tmp_path)
+    assert {p.name for p in second.removed} == {"clusters_map_llirl_goal_s1.png"}
+    assert not (out / "clusters_map_llirl_goal_s1.png").exists()
+    assert (out / "clusters_map_llirl_goal_s0.png").exists()
+    assert (out / "notes.md").read_text() == "mine" and outside.read_text() == "not the report's"
+    assert "../outside.txt" not in (out / MANIFEST).read_text()

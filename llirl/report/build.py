@@ -49,6 +49,16 @@ log = logging.getLogger(__name__)
 #: Decimals of the curve files: far below the width of any band, and a tenth of the size.
 CSV_DIGITS = 4
 
+#: The list of the files a report wrote, kept in its directory, so that the next report into
+#: the same directory removes what it no longer writes (a row that is gone, a label that
+#: changed) and nothing else.
+MANIFEST = "report_files.txt"
+MANIFEST_HEADER = (
+    "# The files the last report wrote here (names relative to this directory). The next "
+    "report into this\n# directory removes those of them it does not write again; files not "
+    "listed are never touched.\n"
+)
+
 
 @dataclass(frozen=True)
 class Report:
@@ -60,6 +70,7 @@ class Report:
         table: the text of ``table.md``.
         clusters: the text of ``clusters.md``.
         num_runs: how many runs it covers.
+        removed: files an earlier report into ``out`` wrote and this one did not, removed.
     """
 
     out: Path
@@ -67,6 +78,7 @@ class Report:
     table: str
     clusters: str
     num_runs: int
+    removed: tuple[Path, ...] = ()
 
 
 def iteration_bands(result: EnvResults, settings: ReportSettings) -> dict[str, Band]:
@@ -256,4 +268,40 @@ def build_report(settings: ReportSettings) -> Report:
         files += _env_figures(out, result, settings, colors)
     files += _cluster_maps(out, groups, settings)
     files += _multiseed(out, groups, settings, colors)
-    return Report(out=out, files=files, table=table, clusters=clusters, num_runs=len(runs))
+    removed = _replace_manifest(out, files)
+    files.append(out / MANIFEST)
+    return Report(out=out, files=files, table=table, clusters=clusters, num_runs=len(runs),
+                  removed=removed)  # fmt: skip
+
+
+def _listed(out: Path) -> list[Path]:
+    """The files the manifest in ``out`` names, those that lie inside ``out`` only (a hand-edited
+    or planted line such as ``../x`` or an absolute path names nothing)."""
+    try:
+        lines = (out / MANIFEST).read_text(encoding="utf-8").splitlines()
+    except (FileNotFoundError, UnicodeDecodeError):
+        return []
+    root = out.resolve()
+    listed = []
+    for line in lines:
+        name = line.strip()
+        if not name or name.startswith("#"):
+            continue
+        path = (out / name).resolve()
+        if path.is_relative_to(root) and path != root and path.name != MANIFEST:
+            listed.append(path)
+    return listed
+
+
+def _replace_manifest(out: Path, files: Sequence[Path]) -> tuple[Path, ...]:
+    """Removes the files the previous report into ``out`` wrote and this one did not, then
+    writes this report's manifest; returns the paths removed."""
+    written = {path.resolve() for path in files}
+    removed = []
+    for path in _listed(out):
+        if path not in written and path.is_file():
+            path.unlink()
+            removed.append(path)
+    names = sorted(path.resolve().relative_to(out.resolve()).as_posix() for path in files)
+    write_text(out / MANIFEST, MANIFEST_HEADER + "".join(f"{name}\n" for name in names))
+    return tuple(removed)

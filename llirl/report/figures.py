@@ -10,7 +10,8 @@ and a fixed salt for the ids SVG elements get, which keeps committed figures fre
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable, Mapping, Sequence
+import textwrap
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ParamSpec
 
@@ -52,6 +53,14 @@ CLUSTER_MAP_ENVS: tuple[str, ...] = ("navigation/goal",)
 
 _MARKERS = ("o", "s", "^", "D", "v", "P")
 
+#: Row labels longer than this (a sweep's settings, ``llirl (mixture.resolution=0.8,
+#: mixture.resolution_clusters=0)``) are wrapped into lines of :data:`LABEL_WIDTH` characters
+#: wherever a figure names a row, and bar charts lay such rows out horizontally, so that a
+#: legend or the tick labels never squeeze the axes out of the figure. Shorter labels (the
+#: methods' names) are drawn as they are.
+SHORT_LABEL = 16
+LABEL_WIDTH = 32
+
 P = ParamSpec("P")
 
 
@@ -72,6 +81,25 @@ def save_figure(fig: Figure, stem: Path, formats: Sequence[str]) -> list[Path]:
             fig.savefig(path, format=fmt, metadata=METADATA.get(fmt, {}))
             paths.append(path)
     return paths
+
+
+def wrapped(label: str, width: int = LABEL_WIDTH) -> str:
+    """``label`` in lines of at most ``width`` characters, broken between words only (a
+    setting ``key=value`` is never cut); a label that fits is returned as it is."""
+    if len(label) <= width:
+        return label
+    return "\n".join(textwrap.wrap(label, width, break_long_words=False, break_on_hyphens=False))
+
+
+def long_labels(labels: Iterable[str]) -> bool:
+    """Whether any of ``labels`` is longer than :data:`SHORT_LABEL`."""
+    return any(len(label) > SHORT_LABEL for label in labels)
+
+
+def legend_height(names: Iterable[str], height: float = 3.6) -> float:
+    """A figure height that holds a legend of ``names`` (as drawn, wrapped) beside its axes."""
+    lines = sum(name.count("\n") + 1 for name in names)
+    return max(height, 0.17 * lines + 0.6)
 
 
 def _colors(name: str, n: int) -> list[Any]:
@@ -102,9 +130,9 @@ def curves_figure(
     env: str, bands: Mapping[str, Band], colors: Mapping[str, Any], confidence: float
 ) -> Figure:
     """Learning curves: return at each iteration of a period, mean over periods (and seeds)."""
-    fig = new_figure()
-    ax = fig.add_subplot()
     names = hidden_labels({label: band.mean for label, band in bands.items()})
+    fig = new_figure(height=legend_height(names.values()))
+    ax = fig.add_subplot()
     for label, band in bands.items():
         x = np.arange(1, band.mean.shape[0] + 1)
         ax.fill_between(x, band.low, band.high, color=colors[label], alpha=0.2, linewidth=0)
@@ -129,10 +157,10 @@ def periods_figure(
     confidence: float,
 ) -> Figure:
     """Mean return of each period, in the order the periods came (band: over seeds, if any)."""
-    fig = new_figure()
+    names = hidden_labels({label: mean for label, (mean, _) in curves.items()})
+    fig = new_figure(height=legend_height(names.values()))
     ax = fig.add_subplot()
     banded = False
-    names = hidden_labels({label: mean for label, (mean, _) in curves.items()})
     for label, (mean, band) in curves.items():
         x = np.arange(1, mean.shape[0] + 1)
         if band is not None:
@@ -151,12 +179,13 @@ def periods_figure(
 
 def hidden_labels(lines: Mapping[str, np.ndarray]) -> dict[str, str]:
     """Legend labels that say when a line lies exactly under an earlier one (a short run in
-    which two methods made the same choices draws one line where two are expected)."""
+    which two methods made the same choices draws one line where two are expected); long ones
+    wrapped (:func:`wrapped`)."""
     names: dict[str, str] = {}
     for label, values in lines.items():
         same = [k for k in names if np.array_equal(lines[k], values, equal_nan=True)]
         names[label] = f"{label} (= {same[0]}, hidden under it)" if same else label
-    return names
+    return {label: wrapped(name) for label, name in names.items()}
 
 
 def text_outside(fig: Figure) -> list[str]:
@@ -178,19 +207,48 @@ def text_outside(fig: Figure) -> list[str]:
     return cut
 
 
-def _bars(ax: Axes, values: Mapping[str, Estimate], colors: Mapping[str, Any]) -> None:
+def _bar_figure(labels: Sequence[str]) -> Figure:
+    """A figure sized for one bar per label: columns for short labels, rows for long ones."""
+    if long_labels(labels):
+        lines = sum(wrapped(label).count("\n") + 1 for label in labels)
+        return new_figure(width=6.5, height=max(2.4, 0.2 * lines + 0.25 * len(labels) + 1.0))
+    return new_figure(width=max(3.5, 0.8 * len(labels) + 1.5))
+
+
+def _bars(
+    ax: Axes,
+    values: Mapping[str, Estimate],
+    colors: Mapping[str, Any],
+    quantity: str,
+    ceiling: float | None = None,
+) -> None:
+    """One bar per row, ± its standard error, on the axis named ``quantity``; a dotted line at
+    ``ceiling`` (the axis then ends just past it). Rows with long labels (:data:`SHORT_LABEL`)
+    become horizontal bars, their labels wrapped, first row on top."""
     labels = list(values)
-    x = np.arange(len(labels))
-    ax.bar(
-        x,
-        [values[k].value for k in labels],
-        yerr=[values[k].se for k in labels],
-        color=[colors[k] for k in labels],
-        capsize=3,
-        width=0.6,
-    )
-    ax.set_xticks(x, labels, rotation=20, ha="right")
+    at = np.arange(len(labels))
+    heights = [values[k].value for k in labels]
+    errors = [values[k].se for k in labels]
+    color = [colors[k] for k in labels]
+    if long_labels(labels):
+        ax.barh(at, heights, xerr=errors, color=color, capsize=3, height=0.6)
+        ax.set_yticks(at, [wrapped(k) for k in labels])
+        ax.invert_yaxis()
+        ax.grid(axis="y", visible=False)
+        ax.set_xlabel(quantity)
+        if ceiling is not None:
+            ax.set_xlim(0, ceiling * 1.05)
+            ax.axvline(ceiling, color="0.5", linestyle=":", linewidth=1)
+            ax.xaxis.set_major_locator(MaxNLocator(integer=True, steps=[1, 2, 5, 10]))
+        return
+    ax.bar(at, heights, yerr=errors, color=color, capsize=3, width=0.6)
+    ax.set_xticks(at, labels, rotation=20, ha="right")
     ax.grid(axis="x", visible=False)
+    ax.set_ylabel(quantity)
+    if ceiling is not None:
+        ax.set_ylim(0, ceiling * 1.05)
+        ax.axhline(ceiling, color="0.5", linestyle=":", linewidth=1)
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True, steps=[1, 2, 5, 10]))
 
 
 @_styled
@@ -198,10 +256,9 @@ def jumpstart_figure(
     env: str, jumpstart: Mapping[str, Estimate], colors: Mapping[str, Any]
 ) -> Figure:
     """Jumpstart (return of a period's first iteration) per method, ± one standard error."""
-    fig = new_figure(width=max(3.5, 0.8 * len(jumpstart) + 1.5))
+    fig = _bar_figure(list(jumpstart))
     ax = fig.add_subplot()
-    _bars(ax, jumpstart, colors)
-    ax.set_ylabel("return of the first iteration")
+    _bars(ax, jumpstart, colors, "return of the first iteration")
     ax.set_title(f"{env_title(env)}:\njumpstart (± s.e.)", fontsize=9)
     return fig
 
@@ -215,13 +272,9 @@ def time_to_threshold_figure(
     iterations: int,
 ) -> Figure:
     """Iterations until a period's return first reaches ``threshold``, ± one standard error."""
-    fig = new_figure(width=max(3.5, 0.8 * len(times) + 1.5))
+    fig = _bar_figure(list(times))
     ax = fig.add_subplot()
-    _bars(ax, times, colors)
-    ax.set_ylim(0, iterations * 1.05)
-    ax.axhline(iterations, color="0.5", linestyle=":", linewidth=1)
-    ax.set_ylabel("iterations to reach the threshold")
-    ax.yaxis.set_major_locator(MaxNLocator(integer=True, steps=[1, 2, 5, 10]))
+    _bars(ax, times, colors, "iterations to reach the threshold", ceiling=iterations)
     ax.set_title(
         f"{env_title(env)}: iterations to a return of {threshold:.2f}\n"
         f"(dotted: never reached, counted as {iterations})",
@@ -272,7 +325,8 @@ def cluster_map_figure(
         clusters: ``[T]`` 1-based cluster ids.
         periods: draw one panel per period ``p``, with periods ``1..p``.
     """
-    fig = new_figure(width=2.6 * len(periods) + 1.4, height=3.0)
+    width = 2.6 * len(periods) + 1.4
+    fig = new_figure(width=width, height=3.0)
     axes = fig.subplots(1, len(periods), squeeze=False)[0]
     for ax, period in zip(axes, periods, strict=True):
         _cluster_panel(ax, goals, clusters, period)
@@ -284,6 +338,7 @@ def cluster_map_figure(
     handles.append(Line2D([], [], linestyle="", marker="+", color="black", label="start"))
     fig.legend(handles=handles, loc="outside right center", title="cluster",
                ncols=1 + len(handles) // 12)  # fmt: skip
-    fig.suptitle(f"{title}: goals coloured by cluster (circle: the panel's latest period)",
-                 fontsize=9, wrap=True)  # fmt: skip
+    # wrapped by hand: constrained layout places a suptitle by its unwrapped extent
+    heading = f"{title}: goals coloured by cluster (circle: the panel's latest period)"
+    fig.suptitle(wrapped(heading, int(width * 15)), fontsize=9)
     return fig

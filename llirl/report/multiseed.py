@@ -256,19 +256,25 @@ __all__ = [
 
 def profile_figure(scores: dict[str, np.ndarray], colors: dict[str, Any], env: str) -> Any:
     """Performance profiles of one env's rows: fraction of (run, period) scores above tau."""
-    from llirl.report.figures import new_figure
+    from llirl.report.figures import legend_height, long_labels, new_figure, wrapped
 
     values = np.concatenate([s.ravel() for s in scores.values()])
     taus = np.linspace(values.min(), values.max(), 101)
     fractions = profiles(scores, taus)
-    fig = new_figure()
+    # the methods' names fit inside the axes; a sweep's long labels go beside them, wrapped
+    outside = long_labels(fractions)
+    names = {row: wrapped(row) for row in fractions}
+    fig = new_figure(height=legend_height(names.values()) if outside else 3.6)
     ax = fig.add_subplot()
     for row, frac in fractions.items():
-        ax.plot(taus, frac, label=row, color=colors.get(row))
+        ax.plot(taus, frac, label=names[row], color=colors.get(row))
     ax.set_xlabel("return of a period (mean over its iterations)")
     ax.set_ylabel("fraction of (run, period) pairs above")
-    ax.set_title(f"{env_title(env)}: performance profiles", fontsize=9)
-    ax.legend()
+    ax.set_title(f"{env_title(env)}: performance profiles", fontsize=9, wrap=outside)
+    if outside:
+        fig.legend(loc="outside right upper")
+    else:
+        ax.legend()
     return fig
 
 
@@ -302,6 +308,7 @@ def eval_heatmap(group: RunGroup) -> Any | None:
         f"{env_title(group.env)}, {group.label}\nstart-of-period return, mean of {len(evals)} "
         f"seed{'s' if len(evals) > 1 else ''}",
         fontsize=9,
+        wrap=True,
     )
     fig.colorbar(image, ax=ax, label="return")
     return fig
