@@ -77,6 +77,7 @@ RESUME_FREE_KEYS: tuple[str, ...] = (
 #: :mod:`llirl.report.groups`).
 ADDED_SETTINGS: dict[str, Any] = {
     "method.start_margin": 1.0,
+    "method.start_cluster_margin": None,
     "method.mixture.candidates": 0,
     "eval.tasks": None,
     "method.mixture.resolution_clusters": 0,

@@ -128,6 +128,7 @@ class LLIRLSchema:
     new_policy_init: str = MISSING
     start: str = MISSING
     start_margin: float = MISSING
+    start_cluster_margin: Optional[float] = MISSING  # noqa: UP045
     keep_optimizer_state: bool = MISSING
     shared: list[str] = MISSING
     graft: list[str] = MISSING

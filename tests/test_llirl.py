@@ -496,6 +496,30 @@ def test_the_start_rule_and_its_one_tie_rule():
         rule.choose({"cluster": clear})
     with pytest.raises(ValueError, match="margin must be finite and >= 0"):
         StartRule(margin=-1.0)
+    with pytest.raises(ValueError, match="cluster_margin must be finite and >= 0"):
+        StartRule(cluster_margin=float("inf"))
+
+
+def test_the_cluster_policy_may_have_a_margin_of_its_own():
+    """``cluster_margin`` is what the cluster's own policy must clear, the graft keeps
+    ``margin``: ``clear`` leads ``last`` by 2 / 0.408 = 4.9 standard errors, so a cluster margin
+    of 5 keeps the last policy (or the graft) where one of 4.8, or none given, takes it."""
+    from llirl.methods.start_rule import StartRule
+
+    last = _paired(-12, -12, -12, -12)
+    clear = last + _paired(1, 3, 2, 2)
+    assert StartRule(cluster_margin=5.0).choose({"last": last, "cluster": clear}) == "last"
+    assert StartRule(cluster_margin=4.8).choose({"last": last, "cluster": clear}) == "cluster"
+    assert StartRule(margin=5.0, cluster_margin=None).choose(
+        {"last": last, "cluster": clear}
+    ) == "last"  # None: the margin
+    # the graft is judged by the margin alone (it clears 1 standard error); a cluster policy
+    # ahead of it by (2, 0, 2, 0), 1 / 0.577 = 1.7 standard errors, clears 1 but not 5
+    ahead = clear + _paired(2, 0, 2, 0)
+    assert StartRule().choose({"last": last, "graft": clear, "cluster": ahead}) == "cluster"
+    wide = StartRule(cluster_margin=5.0)
+    assert wide.choose({"last": last, "graft": clear, "cluster": ahead}) == "graft"
+    assert wide.choose({"last": last, "graft": last.clone(), "cluster": clear}) == "last"
 
 
 def test_the_candidates_run_on_common_random_numbers():

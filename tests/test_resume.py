@@ -237,6 +237,20 @@ def test_a_saved_config_without_a_setting_added_since_resumes_at_its_neutral_val
     assert differing_keys(saved, current) == {"method.mixture.resolution_clusters": (0, 4)}
 
 
+def test_a_run_saved_before_the_cluster_margin_resumes_under_its_default():
+    """Before ``method.start_cluster_margin`` the cluster's policy cleared ``start_margin``,
+    what the default ``null`` does: such a config resumes as it is, and not under 3."""
+    from omegaconf import OmegaConf
+
+    current = compose_config(*RUN, "method=llirl")
+    assert current.method.start_cluster_margin is None
+    saved = OmegaConf.create(OmegaConf.to_container(current))
+    del saved.method["start_cluster_margin"]
+    assert differing_keys(saved, current) == {}
+    current.method.start_cluster_margin = 3.0
+    assert differing_keys(saved, current) == {"method.start_cluster_margin": (None, 3.0)}
+
+
 def test_a_run_saved_before_the_joint_distance_resumes_under_the_fits_distance():
     """A config without ``method.mixture.distance`` was judged by the fits' distance: it resumes
     under ``fits`` and is refused under the later ``joint`` and the default ``shared``, naming

@@ -30,6 +30,8 @@ start: compare                # cluster: start each period from the cluster's po
                               # compare: one batch with it and one with the last-trained policy, start from the better
 start_margin: 1.0             # compare: a candidate replaces the running policy when its mean return is higher by
                               # more than this many standard errors of the paired difference (0: any higher mean)
+start_cluster_margin: null    # compare: the margin the cluster's own policy must clear against the one kept
+                              # (null: start_margin); starting from it sets aside the trunk trained since
 keep_optimizer_state: true    # keep the learner's optimiser state per cluster
 shared: []                    # actor entries every cluster shares (names or module prefixes): [] keeps whole
                               # policies apart (the paper); e.g. [log_std] or [mean_net.0, mean_net.2, log_std]

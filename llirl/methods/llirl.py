@@ -106,6 +106,8 @@ class LLIRL(LifelongMethod):
         start_margin: with ``start="compare"``, a candidate replaces the running policy when
             its mean return is higher by more than this many standard errors of the paired
             difference (see :class:`~llirl.methods.start_rule.StartRule`).
+        start_cluster_margin: the margin the cluster's own policy must clear against the
+            policy kept (the last one or the graft); ``None``: ``start_margin``.
         keep_optimizer_state: keep the learner's optimiser state per cluster.
         shared: entries of the actor's ``state_dict`` (names or module prefixes) that every
             cluster shares instead of keeping its own (see :class:`PolicyLibrary`): ``[]`` (the
@@ -138,6 +140,7 @@ class LLIRL(LifelongMethod):
         new_policy_init: NewPolicyInit = "from_best",
         start: StartMode = "compare",
         start_margin: float = 1.0,
+        start_cluster_margin: float | None = None,
         keep_optimizer_state: bool = True,
         shared: Sequence[str] = (),
         graft: Sequence[str] = ("trunk", "log_std"),
@@ -170,7 +173,10 @@ class LLIRL(LifelongMethod):
         self.state_change = bool(state_change)
         self.new_policy_init = new_policy_init
         self.start = start
-        self.start_rule = StartRule(margin=float(start_margin))
+        self.start_rule = StartRule(
+            margin=float(start_margin),
+            cluster_margin=None if start_cluster_margin is None else float(start_cluster_margin),
+        )
         self.keep_optimizer_state = bool(keep_optimizer_state)
         self.shared, self.graft = as_names(shared, "shared"), as_names(graft, "graft")
         self.records: list[dict[str, Any]] = []

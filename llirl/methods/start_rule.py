@@ -64,18 +64,25 @@ class StartRule:
     Args:
         margin: "clearly better" is higher by more than this many standard errors of the paired
             difference. Defaults to ``1.0``; ``0`` takes any strictly higher mean.
+        cluster_margin: the margin the cluster's own policy must clear; ``None`` (the default):
+            ``margin``. Starting from it sets aside the trunk trained since it was stored, a
+            cost one batch does not show, so a larger margin keeps that trunk going where the
+            cluster's policy is only a little better.
     """
 
     margin: float = 1.0
+    cluster_margin: float | None = None
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.margin) and self.margin >= 0):
-            raise ValueError(f"margin must be finite and >= 0, got {self.margin}")
+        for name, value in (("margin", self.margin), ("cluster_margin", self.cluster_margin)):
+            if value is not None and not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be finite and >= 0, got {value}")
 
-    def better(self, a: torch.Tensor, b: torch.Tensor) -> bool:
-        """Whether returns ``a`` beat the paired ``b`` clearly (strictly, beyond the margin)."""
+    def better(self, a: torch.Tensor, b: torch.Tensor, margin: float | None = None) -> bool:
+        """Whether returns ``a`` beat the paired ``b`` clearly (strictly, beyond ``margin``
+        standard errors; ``None``: :attr:`margin`)."""
         lead, se = paired_lead(a, b)
-        return lead > self.margin * se
+        return lead > (self.margin if margin is None else margin) * se
 
     def choose(self, returns: Mapping[str, torch.Tensor]) -> StartChoice:
         """The start among the candidates' paired returns; ``returns`` holds ``"last"`` and any
@@ -90,7 +97,7 @@ class StartRule:
         if graft is not None and self.better(graft, returns["last"]):
             keep = "graft"
         own = returns.get("cluster")
-        if own is not None and self.better(own, returns[keep]):
+        if own is not None and self.better(own, returns[keep], self.cluster_margin):
             return "cluster"
         return keep
 

@@ -129,6 +129,7 @@ def _at_most(limit: int, count: int | None, beyond: Any) -> Any:
 #: pools with this release's runs of the same settings instead of making a row of its own.
 BACKFILLED_SETTINGS: dict[str, Callable[[Run], Any]] = {
     "method.start_margin": lambda run: ADDED_SETTINGS["method.start_margin"],
+    "method.start_cluster_margin": lambda run: ADDED_SETTINGS["method.start_cluster_margin"],
     "method.mixture.candidates": lambda run: _at_most(
         64, run.summary.get("num_clusters"), ADDED_SETTINGS["method.mixture.candidates"]
     ),
