@@ -84,7 +84,8 @@ RANGES: dict[str, Range] = {
     "resolution_clusters": Range(lambda v: v >= 0, ">= 0 (0: a fixed resolution)", integer=True),
     "start_margin": Range(lambda v: v >= 0 and math.isfinite(v), "finite and >= 0"),
     "start_cluster_margin": Range(
-        lambda v: v >= 0 and math.isfinite(v), "finite and >= 0 (null: start_margin)",
+        lambda v: v >= 0 and math.isfinite(v),
+        "finite and >= 0 (null: start_margin)",
         nullable=True,
     ),
     "candidates": Range(lambda v: v >= 0, ">= 0 (0: every cluster)", integer=True),

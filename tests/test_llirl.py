@@ -510,9 +510,10 @@ def test_the_cluster_policy_may_have_a_margin_of_its_own():
     clear = last + _paired(1, 3, 2, 2)
     assert StartRule(cluster_margin=5.0).choose({"last": last, "cluster": clear}) == "last"
     assert StartRule(cluster_margin=4.8).choose({"last": last, "cluster": clear}) == "cluster"
-    assert StartRule(margin=5.0, cluster_margin=None).choose(
-        {"last": last, "cluster": clear}
-    ) == "last"  # None: the margin
+    assert (
+        StartRule(margin=5.0, cluster_margin=None).choose({"last": last, "cluster": clear})
+        == "last"
+    )  # None: the margin
     # the graft is judged by the margin alone (it clears 1 standard error); a cluster policy
     # ahead of it by (2, 0, 2, 0), 1 / 0.577 = 1.7 standard errors, clears 1 but not 5
     ahead = clear + _paired(2, 0, 2, 0)
