@@ -147,16 +147,10 @@ class LLIRL(LifelongMethod):
     ) -> None:
         super().__init__()
         check_settings(
-            model=model,
-            zeta=zeta,
-            likelihood=likelihood,
-            temperature=temperature,
-            start=start,
-            explore=explore,
-            window=window,
-            new_policy_init=new_policy_init,
+            model=model, zeta=zeta, likelihood=likelihood, temperature=temperature, start=start,
+            explore=explore, window=window, new_policy_init=new_policy_init,
             explore_episodes=explore_episodes,
-        )
+        )  # fmt: skip
         self.family = _family(mixture)
         self.mixture_settings: dict[str, Any] = {
             "zeta": zeta,
