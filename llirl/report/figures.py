@@ -230,25 +230,22 @@ def _bars(
     heights = [values[k].value for k in labels]
     errors = [values[k].se for k in labels]
     color = [colors[k] for k in labels]
-    if long_labels(labels):
+    horizontal = long_labels(labels)
+    if horizontal:
         ax.barh(at, heights, xerr=errors, color=color, capsize=3, height=0.6)
         ax.set_yticks(at, [wrapped(k) for k in labels])
         ax.invert_yaxis()
-        ax.grid(axis="y", visible=False)
-        ax.set_xlabel(quantity)
-        if ceiling is not None:
-            ax.set_xlim(0, ceiling * 1.05)
-            ax.axvline(ceiling, color="0.5", linestyle=":", linewidth=1)
-            ax.xaxis.set_major_locator(MaxNLocator(integer=True, steps=[1, 2, 5, 10]))
-        return
-    ax.bar(at, heights, yerr=errors, color=color, capsize=3, width=0.6)
-    ax.set_xticks(at, labels, rotation=20, ha="right")
-    ax.grid(axis="x", visible=False)
-    ax.set_ylabel(quantity)
+    else:
+        ax.bar(at, heights, yerr=errors, color=color, capsize=3, width=0.6)
+        ax.set_xticks(at, labels, rotation=20, ha="right")
+    # the axis of the values: x for horizontal bars, y for upright ones
+    ax.grid(axis="y" if horizontal else "x", visible=False)
+    (ax.set_xlabel if horizontal else ax.set_ylabel)(quantity)
     if ceiling is not None:
-        ax.set_ylim(0, ceiling * 1.05)
-        ax.axhline(ceiling, color="0.5", linestyle=":", linewidth=1)
-        ax.yaxis.set_major_locator(MaxNLocator(integer=True, steps=[1, 2, 5, 10]))
+        (ax.set_xlim if horizontal else ax.set_ylim)(0, ceiling * 1.05)
+        (ax.axvline if horizontal else ax.axhline)(ceiling, color="0.5", linestyle=":", linewidth=1)
+        values_axis = ax.xaxis if horizontal else ax.yaxis
+        values_axis.set_major_locator(MaxNLocator(integer=True, steps=[1, 2, 5, 10]))
 
 
 @_styled
