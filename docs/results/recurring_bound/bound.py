@@ -11,6 +11,11 @@ Ant alike. The same for navigation Type I's goals (uniform in a square of side 1
 is again 1% and 2% of the range; Euclidean distances): 3 sites over 12 periods and 4 over 16,
 seeds 0-5, with the line at LLIRL's, about 9.5% of the range on Type I.
 
+Then the general case, the same schedules over seeds 0-199 (jitter 0, 1% and 2%): how often
+sites lie too close for any rule, and what a line that learns the revisits' spread (the mean
+distance at which targets joined a cluster so far, times ``kappa``, capped at LLIRL's line)
+would gain over one fixed line.
+
     python docs/results/recurring_bound/bound.py
 """
 
@@ -21,21 +26,30 @@ from sklearn.metrics import adjusted_rand_score
 
 from llirl.choices import SequenceSpec
 from llirl.envs.sequences import generate_tasks
-from llirl.envs.tasks import GoalTaskSampler, UniformTaskSampler
+from llirl.envs.tasks import GoalTaskSampler, TaskSampler, UniformTaskSampler
 from llirl.seeding import make_generator
 
 
-def online(values: np.ndarray, line: float) -> list[int]:
+def online(
+    values: np.ndarray, line: float, kappa: float | None = None, prior: float = 2.0
+) -> list[int]:
     """Join the nearest cluster whose mean lies within ``line``, else open one (``values``
-    ``[T]`` targets or ``[T, d]`` task vectors)."""
+    ``[T]`` targets or ``[T, d]`` task vectors). With ``kappa`` the line is learnt from the
+    revisits: ``kappa`` times the mean distance at which targets joined a cluster so far
+    (``prior`` pseudo-joins at ``line / kappa``), never above ``line``."""
     means: list[np.ndarray] = []
     counts: list[int] = []
+    joined: list[float] = []
     out: list[int] = []
     for v in values.reshape(len(values), -1):
+        now = line
+        if kappa is not None:
+            now = min(line, kappa * (prior * line / kappa + sum(joined)) / (prior + len(joined)))
         if means:
             d = np.linalg.norm(np.array(means) - v, axis=1)
             j = int(d.argmin())
-            if d[j] <= line:
+            if d[j] <= now:
+                joined.append(float(d[j]))
                 counts[j] += 1
                 means[j] = means[j] + (v - means[j]) / counts[j]
                 out.append(j)
@@ -44,6 +58,44 @@ def online(values: np.ndarray, line: float) -> list[int]:
         counts.append(1)
         out.append(len(means) - 1)
     return out
+
+
+def known_sites(values: np.ndarray, labels: np.ndarray, k: int) -> float:
+    """The ARI of assigning each target to the nearest site (a site at the mean of its visits)."""
+    v = values.reshape(len(values), -1)
+    sites = np.stack([v[labels == i].mean(0) for i in range(k)])
+    return adjusted_rand_score(labels, np.linalg.norm(v[:, None] - sites[None], axis=2).argmin(1))
+
+
+def general(seeds: int = 200) -> None:
+    """Seeds 0-199: the velocity envs' 3 and 4 sites over 16 periods (LLIRL's line at 5% of the
+    range), Type I's 3 over 12 and 4 over 16 (its line at 9.5%)."""
+    velocity = UniformTaskSampler([0.0], [1.0])
+    cases: list[tuple[str, TaskSampler, int, int, float]]
+    cases = [("velocity", velocity, k, 16, 0.05) for k in (3, 4)]
+    cases += [("Type I", GoalTaskSampler(), k, p, 0.095) for k, p in ((3, 12), (4, 16))]
+    lines = np.round(np.arange(0.01, 0.2001, 0.005), 3)
+    for name, sampler, k, periods, line in cases:
+        for jitter in (0.0, 0.01, 0.02):
+            seqs = []
+            for seed in range(seeds):
+                spec = SequenceSpec(kind="recurring", num_tasks=k, jitter=jitter)
+                rng = make_generator(seed, "tasks")
+                tasks, labels = generate_tasks(spec, sampler, periods, rng)
+                assert labels is not None
+                seqs.append((tasks.numpy(), labels.numpy()))
+            known = np.mean([known_sites(v, lab, k) for v, lab in seqs])
+            fixed = np.mean([adjusted_rand_score(lab, online(v, line)) for v, lab in seqs])
+            learnt = np.mean(
+                [adjusted_rand_score(lab, online(v, line, kappa=4.0)) for v, lab in seqs]
+            )
+            every = [np.mean([adjusted_rand_score(lab, online(v, L)) for v, lab in seqs])
+                     for L in lines]  # fmt: skip
+            best = int(np.argmax(every))
+            print(f"{name}, {k} sites over {periods} periods, jitter {jitter:.0%} ({seeds} "
+                  f"sequences): sites known {known:.3f}; line {line} {fixed:.3f}; learnt line "
+                  f"{learnt:.3f}; best line for this jitter {lines[best]:.3f}, "
+                  f"{every[best]:.3f}")  # fmt: skip
 
 
 def navigation() -> None:
@@ -60,10 +112,7 @@ def navigation() -> None:
                 assert labels is not None
                 seqs.append((tasks.numpy(), labels.numpy()))
         sites = [np.stack([v[lab == i].mean(0) for i in range(k)]) for v, lab in seqs]
-        known = [
-            adjusted_rand_score(lab, np.linalg.norm(v[:, None] - c[None], axis=2).argmin(1))
-            for (v, lab), c in zip(seqs, sites, strict=True)
-        ]
+        known = [known_sites(v, lab, k) for v, lab in seqs]
         scores = np.array([[adjusted_rand_score(lab, online(v, L)) for v, lab in seqs]
                            for L in lines])  # fmt: skip
         best = int(scores.mean(1).argmax())
@@ -93,10 +142,7 @@ def main() -> None:
     for k in (3, 4):
         mine = [(v, lab) for kk, v, lab in seqs if kk == k]
         sites = [np.array([v[lab == i].mean() for i in range(k)]) for v, lab in mine]
-        known = [
-            adjusted_rand_score(lab, np.abs(v[:, None] - c[None]).argmin(1))
-            for (v, lab), c in zip(mine, sites, strict=True)
-        ]
+        known = [known_sites(v, lab, k) for v, lab in mine]
         scores = np.array(
             [[adjusted_rand_score(lab, online(v, L)) for v, lab in mine] for L in lines]
         )
@@ -112,3 +158,4 @@ def main() -> None:
 if __name__ == "__main__":
     main()
     navigation()
+    general()
