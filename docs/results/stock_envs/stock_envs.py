@@ -42,13 +42,16 @@ ENVS: dict[str, tuple[str, int, tuple[float, ...], float, Callable[[GymEnv, floa
 }
 
 
-def assignments(name: str, seed: int, episodes: int) -> list[int]:
+def assignments(name: str, seed: int, episodes: int, jitter: float = 0.0) -> list[int]:
     """The cluster the mixture picks for each period of ``ORDER`` on one seed, ``episodes``
-    uniform episodes a period."""
+    uniform episodes a period; with ``jitter``, each visit's task value moved by Gaussian noise
+    of that share of the values' range (a stream of its own per seed, see ``stock_jitter.py``)."""
     env_id, steps, values, bound, set_task = ENVS[name]
     env = GymEnv(env_id)
     env.set_seed(seed)
     generator = torch.Generator().manual_seed(seed)
+    moves = torch.Generator().manual_seed(10_000 + seed)
+    spread = jitter * (max(values) - min(values))
 
     def uniform(td: Any) -> Any:
         return td.set("action", bound * (2 * torch.rand(1, generator=generator) - 1))
@@ -56,7 +59,10 @@ def assignments(name: str, seed: int, episodes: int) -> list[int]:
     mixture: EnvModelMixture | None = None
     found = []
     for task in ORDER:
-        set_task(env, values[task])
+        value = values[task]
+        if jitter:
+            value += spread * float(torch.randn(1, generator=moves))
+        set_task(env, value)
         parts = []
         for episode in range(episodes):  # each episode runs to its time limit or its end
             batch = env.rollout(steps, uniform, auto_reset=True, break_when_any_done=True)
