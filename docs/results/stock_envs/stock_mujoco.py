@@ -10,7 +10,9 @@ budget the mean, and how many seeds fall below 0.8.
 
     python docs/results/stock_envs/stock_mujoco.py > docs/results/stock_envs/stock_mujoco.txt
 
-(``stock_mujoco.py Hopper-v5 Ant-v5`` runs those envs' cases only.)
+(``stock_mujoco.py Hopper-v5 Ant-v5`` runs those envs' cases only, ``stock_mujoco.py jitter``
+the jittered ones: each visit's scale moved by Gaussian noise of 1% or 2% of the scales'
+range.)
 """
 
 from __future__ import annotations
@@ -43,22 +45,33 @@ def _set_mass(env: GymEnv, scale: float) -> None:
     model.body_mass[:] = env._base_mass * scale
 
 
-#: env id, what changes, how it is set, the budgets (steps a period) measured
-CASES: list[tuple[str, str, Callable[[GymEnv, float], None], tuple[int, ...]]] = [
-    ("HalfCheetah-v5", "gravity", _set_gravity, (1000, 2000, 4000, 8000)),
-    ("HalfCheetah-v5", "mass", _set_mass, (1000, 4000, 8000)),
-    ("Hopper-v5", "gravity", _set_gravity, (1000, 4000, 8000)),
-    ("Ant-v5", "gravity", _set_gravity, (1000, 4000)),
+#: env id, what changes, how it is set, the budgets (steps a period), the jitters measured
+CASES: list[tuple[str, str, Callable[[GymEnv, float], None], tuple[int, ...], float]] = [
+    ("HalfCheetah-v5", "gravity", _set_gravity, (1000, 2000, 4000, 8000), 0.0),
+    ("HalfCheetah-v5", "mass", _set_mass, (1000, 4000, 8000), 0.0),
+    ("Hopper-v5", "gravity", _set_gravity, (1000, 4000, 8000), 0.0),
+    ("Ant-v5", "gravity", _set_gravity, (1000, 4000), 0.0),
+    ("HalfCheetah-v5", "gravity", _set_gravity, (8000,), 0.01),
+    ("HalfCheetah-v5", "gravity", _set_gravity, (8000,), 0.02),
+    ("Hopper-v5", "gravity", _set_gravity, (4000,), 0.01),
+    ("Hopper-v5", "gravity", _set_gravity, (4000,), 0.02),
 ]
 
 
 def assignments(
-    env_id: str, set_task: Callable[[GymEnv, float], None], seed: int, steps: int
+    env_id: str,
+    set_task: Callable[[GymEnv, float], None],
+    seed: int,
+    steps: int,
+    jitter: float = 0.0,
 ) -> list[int]:
     """The cluster the mixture picks for each period of ``ORDER`` on one seed, ``steps``
-    uniform-action steps a period."""
+    uniform-action steps a period; with ``jitter``, each visit's scale moved by Gaussian noise
+    of that share of the scales' range."""
     env = GymEnv(env_id)
     env.set_seed(seed)
+    moves = torch.Generator().manual_seed(10_000 + seed)
+    spread = jitter * (max(SCALES) - min(SCALES))
     width = env.action_spec.shape[-1]
     bound = float(env.action_spec.space.high.max())
     generator = torch.Generator().manual_seed(seed)
@@ -69,7 +82,10 @@ def assignments(
     mixture: EnvModelMixture | None = None
     found = []
     for task in ORDER:
-        set_task(env, SCALES[task])
+        scale = SCALES[task]
+        if jitter:
+            scale += spread * float(torch.randn(1, generator=moves))
+        set_task(env, scale)
         batch = env.rollout(steps, uniform, auto_reset=True, break_when_any_done=False)
         batch = batch.unsqueeze(0)
         batch.set(("collector", "mask"), torch.ones(batch.shape, dtype=torch.bool))
@@ -82,19 +98,20 @@ def assignments(
 
 
 def main(only: list[str]) -> None:
-    """Every case, or those of the env ids in ``only``."""
-    for env_id, what, set_task, budgets in CASES:
-        if only and env_id not in only:
+    """Every case, or those whose env id (or ``jitter``, the jittered ones) is in ``only``."""
+    for env_id, what, set_task, budgets, jitter in CASES:
+        if only and env_id not in only and not (jitter and "jitter" in only):
             continue
+        label = f"{env_id} {what}" + (f" jitter={jitter:.0%}" if jitter else "")
         for steps in budgets:
             scores = []
             for seed in SEEDS:
-                found = assignments(env_id, set_task, seed, steps)
+                found = assignments(env_id, set_task, seed, steps, jitter)
                 scores.append(adjusted_rand_score(ORDER, found))
                 if scores[-1] < 1.0:
-                    print(f"{env_id} {what} steps={steps} seed {seed}: {found} "
+                    print(f"{label} steps={steps} seed {seed}: {found} "
                           f"ARI {scores[-1]:.3f}", flush=True)  # fmt: skip
-            print(f"{env_id} {what} steps={steps}: mean ARI {np.mean(scores):.3f}, lowest "
+            print(f"{label} steps={steps}: mean ARI {np.mean(scores):.3f}, lowest "
                   f"{min(scores):.3f}, below 0.8 on {sum(s < 0.8 for s in scores)} of "
                   f"{len(scores)}", flush=True)  # fmt: skip
 
