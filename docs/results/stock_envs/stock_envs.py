@@ -12,7 +12,7 @@ episodes the mean, the lowest and how many seeds fall below 0.8 (on seeds 0-9 an
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import torch
@@ -42,26 +42,35 @@ ENVS: dict[str, tuple[str, int, tuple[float, ...], float, Callable[[GymEnv, floa
 }
 
 
+def visits(values: Sequence[float], seed: int, jitter: float = 0.0) -> list[float]:
+    """Each period's task value, ``values[task]`` for the tasks of ``ORDER``; with ``jitter``,
+    each visit's moved by Gaussian noise of that share of the values' range, drawn from a
+    stream of its own per seed (``stock_jitter.py``, ``stock_mujoco.py``)."""
+    moves = torch.Generator().manual_seed(10_000 + seed)
+    spread = jitter * (max(values) - min(values))
+    out = []
+    for task in ORDER:
+        value = values[task]
+        if jitter:
+            value += spread * float(torch.randn(1, generator=moves))
+        out.append(value)
+    return out
+
+
 def assignments(name: str, seed: int, episodes: int, jitter: float = 0.0) -> list[int]:
     """The cluster the mixture picks for each period of ``ORDER`` on one seed, ``episodes``
-    uniform episodes a period; with ``jitter``, each visit's task value moved by Gaussian noise
-    of that share of the values' range (a stream of its own per seed, see ``stock_jitter.py``)."""
+    uniform episodes a period; with ``jitter``, each visit's task value moved (:func:`visits`)."""
     env_id, steps, values, bound, set_task = ENVS[name]
     env = GymEnv(env_id)
     env.set_seed(seed)
     generator = torch.Generator().manual_seed(seed)
-    moves = torch.Generator().manual_seed(10_000 + seed)
-    spread = jitter * (max(values) - min(values))
 
     def uniform(td: Any) -> Any:
         return td.set("action", bound * (2 * torch.rand(1, generator=generator) - 1))
 
     mixture: EnvModelMixture | None = None
     found = []
-    for task in ORDER:
-        value = values[task]
-        if jitter:
-            value += spread * float(torch.randn(1, generator=moves))
+    for value in visits(values, seed, jitter):
         set_task(env, value)
         parts = []
         for episode in range(episodes):  # each episode runs to its time limit or its end

@@ -24,12 +24,12 @@ from typing import Any
 import numpy as np
 import torch
 from sklearn.metrics import adjusted_rand_score
+from stock_envs import ORDER, visits
 from torchrl.envs import GymEnv
 
 from llirl.mixture import EnvModelMixture
 from llirl.mixture.windows import build_windows
 
-ORDER = [0, 1, 2, 1, 0, 2, 1, 2, 0]
 SCALES = (0.5, 1.0, 1.5)
 SEEDS = range(10)
 
@@ -66,12 +66,9 @@ def assignments(
     jitter: float = 0.0,
 ) -> list[int]:
     """The cluster the mixture picks for each period of ``ORDER`` on one seed, ``steps``
-    uniform-action steps a period; with ``jitter``, each visit's scale moved by Gaussian noise
-    of that share of the scales' range."""
+    uniform-action steps a period; with ``jitter``, each visit's scale moved (``visits``)."""
     env = GymEnv(env_id)
     env.set_seed(seed)
-    moves = torch.Generator().manual_seed(10_000 + seed)
-    spread = jitter * (max(SCALES) - min(SCALES))
     width = env.action_spec.shape[-1]
     bound = float(env.action_spec.space.high.max())
     generator = torch.Generator().manual_seed(seed)
@@ -81,10 +78,7 @@ def assignments(
 
     mixture: EnvModelMixture | None = None
     found = []
-    for task in ORDER:
-        scale = SCALES[task]
-        if jitter:
-            scale += spread * float(torch.randn(1, generator=moves))
+    for scale in visits(SCALES, seed, jitter):
         set_task(env, scale)
         batch = env.rollout(steps, uniform, auto_reset=True, break_when_any_done=False)
         batch = batch.unsqueeze(0)
